@@ -10,6 +10,8 @@ import dataclasses
 import math
 from numbers import Real
 
+import numpy as np
+
 
 @dataclasses.dataclass(frozen=True)
 class DcmConfig:
@@ -115,9 +117,19 @@ class DcmConfig:
     # Accelerometer offset: integral gain on the GPS velocity innovation, clamp per axis.
     accel_offset_ki_per_s: float = 0.02
     accel_offset_limit_m_s2: float = 1.5
+    # Magnetometer calibration (``bench calibrate``): readings become
+    # mag_soft_iron_matrix @ (m - mag_hard_iron_uT) before use; soft iron row-major, 9 numbers.
+    mag_hard_iron_uT: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    mag_soft_iron_matrix: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
     def __post_init__(self) -> None:
+        for name, count in _ARRAY_FIELDS.items():
+            object.__setattr__(self, name, _finite_tuple(name, getattr(self, name), count))
+        if not np.linalg.det(np.reshape(self.mag_soft_iron_matrix, (3, 3))) > 1e-3:
+            raise ValueError(f"DcmConfig.mag_soft_iron_matrix must have a positive determinant, got {self.mag_soft_iron_matrix!r}")
         for f in dataclasses.fields(self):
+            if f.name in _ARRAY_FIELDS:
+                continue
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(value):
                 raise ValueError(f"DcmConfig.{f.name} must be a finite number, got {value!r}")
@@ -198,6 +210,27 @@ class DcmConfig:
             if not 0 <= getattr(self, name) <= 1:
                 raise ValueError(f"DcmConfig.{name} must be within 0..1, got {getattr(self, name)!r}")
 
-    def as_dict(self) -> dict[str, float]:
+    def as_dict(self) -> dict[str, float | list[float]]:
         """Field name -> value: JSON-able, and the form the C binding takes."""
-        return dataclasses.asdict(self)
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+
+    def with_mag_calibration(self, hard_iron_uT, soft_iron) -> DcmConfig:
+        """This configuration with a magnetometer calibration: offset (3,) uT and the
+        correction matrix (3, 3), as ``bench calibrate`` writes them."""
+        W = np.asarray(soft_iron, dtype=np.float64)
+        if W.shape != (3, 3):
+            raise ValueError(f"soft iron must be a 3x3 matrix, got shape {W.shape}")
+        return dataclasses.replace(self, mag_hard_iron_uT=tuple(np.ravel(hard_iron_uT)), mag_soft_iron_matrix=tuple(W.ravel()))
+
+
+_ARRAY_FIELDS = {"mag_hard_iron_uT": 3, "mag_soft_iron_matrix": 9}
+
+
+def _finite_tuple(name: str, value, count: int) -> tuple[float, ...]:
+    try:
+        arr = np.asarray(value, dtype=np.float64).ravel()
+    except (TypeError, ValueError):
+        raise ValueError(f"DcmConfig.{name} must be {count} finite numbers, got {value!r}") from None
+    if arr.size != count or not np.all(np.isfinite(arr)):
+        raise ValueError(f"DcmConfig.{name} must be {count} finite numbers, got {value!r}")
+    return tuple(float(x) for x in arr)

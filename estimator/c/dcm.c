@@ -65,6 +65,12 @@ dcm_settings dcm_settings_default(void)
     s.baro_offset_time_s = DCM_REAL(100);
     s.accel_offset_ki_per_s = DCM_REAL(0.02);
     s.accel_offset_limit_m_s2 = DCM_REAL(1.5);
+    for (int i = 0; i < 3; i++) {
+        s.mag_hard_iron_uT[i] = DCM_REAL(0);
+        for (int j = 0; j < 3; j++) {
+            s.mag_soft_iron_matrix[i][j] = i == j ? DCM_REAL(1) : DCM_REAL(0);
+        }
+    }
     return s;
 }
 
@@ -90,7 +96,15 @@ bool dcm_settings_valid(const dcm_settings *s)
         s->accel_offset_ki_per_s,  s->accel_offset_limit_m_s2,   s->gps_heading_ratio,
         s->gps_mag_vector_ratio,   s->mag_offset_gain_ratio,
     };
-    if (!dcm_all_finite(fields, (int)(sizeof fields / sizeof fields[0]))) {
+    if (!dcm_all_finite(fields, (int)(sizeof fields / sizeof fields[0])) || !dcm_all_finite(s->mag_hard_iron_uT, 3) ||
+        !dcm_all_finite(&s->mag_soft_iron_matrix[0][0], 9)) {
+        return false;
+    }
+    /* A correction that mirrors or flattens the field is no calibration. */
+    const dcm_real(*W)[3] = s->mag_soft_iron_matrix;
+    dcm_real det = W[0][0] * (W[1][1] * W[2][2] - W[1][2] * W[2][1]) - W[0][1] * (W[1][0] * W[2][2] - W[1][2] * W[2][0]) +
+                   W[0][2] * (W[1][0] * W[2][1] - W[1][1] * W[2][0]);
+    if (!(det > DCM_REAL(1e-3))) {
         return false;
     }
     return s->gravity_kp_per_s >= 0 && s->gravity_ki_per_s2 >= 0 && s->heading_kp_per_s >= 0 &&
@@ -1007,7 +1021,8 @@ static dcm_real mag_trust(dcm_state *state, dcm_real norm_uT, dcm_real down_uT, 
 /* Hard-iron offset (Premerlani's offset cancellation): the field's magnitude does not change
  * as the body turns, so between two readings far enough apart in body axes, the offset moves
  * along their difference by the difference of their (offset-corrected) magnitudes. Needs no
- * attitude, only rotation; updated with trusted samples only. */
+ * attitude, only rotation; updated with trusted samples only. raw_uT: the reading as
+ * calibrated by the settings, before this offset is taken off. */
 static void learn_mag_offset(dcm_state *state, const dcm_real raw_uT[3])
 {
     const dcm_settings *s = &state->settings;
@@ -1047,8 +1062,15 @@ void dcm_update_mag(dcm_state *state, double t_s, const dcm_real mag_raw_uT[3])
         d->rejected_mag_samples++;
         return;
     }
-    dcm_real mag_uT[3] = {mag_raw_uT[0] - state->mag_offset_uT[0], mag_raw_uT[1] - state->mag_offset_uT[1],
-                          mag_raw_uT[2] - state->mag_offset_uT[2]};
+    /* Calibration first (hard then soft iron), then the offset learnt online. */
+    dcm_real centred[3], calibrated[3], mag_uT[3];
+    for (int i = 0; i < 3; i++) {
+        centred[i] = mag_raw_uT[i] - s->mag_hard_iron_uT[i];
+    }
+    for (int i = 0; i < 3; i++) {
+        calibrated[i] = dcm_dot3(s->mag_soft_iron_matrix[i], centred);
+        mag_uT[i] = calibrated[i] - state->mag_offset_uT[i];
+    }
     if (dcm_dot3(mag_uT, mag_uT) <= TINY) {
         d->rejected_mag_samples++;
         return;
@@ -1096,7 +1118,7 @@ void dcm_update_mag(dcm_state *state, double t_s, const dcm_real mag_raw_uT[3])
     dcm_real field_norm = dcm_sqrt(horizontal * horizontal + down * down);
     dcm_real trust = mag_trust(state, field_norm, down, dt);
     if (trust > DCM_REAL(0)) {
-        learn_mag_offset(state, mag_raw_uT);
+        learn_mag_offset(state, calibrated);
     }
     if (!accept_heading(state, cos_error, trust, dt)) {
         trust = DCM_REAL(0);

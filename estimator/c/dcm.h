@@ -149,6 +149,11 @@ typedef struct {
      * the body turns (Premerlani's offset cancellation): fraction of the magnitude mismatch
      * corrected per pair of readings 25% of the field apart. 0 disables. */
     dcm_real mag_offset_gain_ratio;      /* 0.5 */
+    /* Magnetometer calibration from an all-orientation recording (bench calibrate): each
+     * reading m becomes mag_soft_iron_matrix (m - mag_hard_iron_uT) before anything else sees it;
+     * the online offset above then learns only what remains (a changed payload, drift). */
+    dcm_real mag_hard_iron_uT[3];        /* 0, 0, 0 */
+    dcm_real mag_soft_iron_matrix[3][3];        /* identity; must have a positive determinant */
     /* Complementary filter of velocity and position, gains per second of fix interval:
      * velocity towards GPS velocity, position towards GPS position, velocity from the
      * position innovation. */
@@ -359,7 +364,8 @@ void dcm_get_euler(const dcm_state *state, dcm_real rpy_rad[3]);
 void dcm_get_outputs(const dcm_state *state, dcm_real *R_body_to_ned, dcm_real q_wxyz[4], dcm_real rpy_rad[3],
                      dcm_real gyro_bias_rad_s[3]);
 void dcm_get_gyro_bias(const dcm_state *state, dcm_real gyro_bias_rad_s[3]);
-/* Learnt magnetometer hard-iron offset (uT, body axes), subtracted from the readings. */
+/* Learnt magnetometer hard-iron offset (uT, body axes), subtracted from the readings after
+ * the settings' calibration. */
 void dcm_get_mag_offset(const dcm_state *state, dcm_real mag_offset_uT[3]);
 dcm_diagnostics dcm_get_diagnostics(const dcm_state *state);
 

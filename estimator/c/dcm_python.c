@@ -57,12 +57,55 @@ static dcm_real *setting_ref(dcm_settings *s, size_t i)
     return (dcm_real *)((char *)s + SETTINGS_FIELDS[i].offset);
 }
 
+static PyObject *real_tuple(const dcm_real *v, Py_ssize_t n)
+{
+    PyObject *t = PyTuple_New(n);
+    for (Py_ssize_t i = 0; t && i < n; i++) {
+        PyObject *x = PyFloat_FromDouble((double)v[i]);
+        if (!x) {
+            Py_CLEAR(t);
+            break;
+        }
+        PyTuple_SET_ITEM(t, i, x);
+    }
+    return t;
+}
+
+/* The settings that are arrays: the magnetometer calibration, flattened row-major. */
+typedef struct {
+    const char *name;
+    size_t offset;
+    Py_ssize_t count;
+} array_field;
+
+static const array_field ARRAY_SETTINGS[] = {
+    {"mag_hard_iron_uT", offsetof(dcm_settings, mag_hard_iron_uT), 3},
+    {"mag_soft_iron_matrix", offsetof(dcm_settings, mag_soft_iron_matrix), 9},
+};
+#define N_ARRAY_SETTINGS (sizeof ARRAY_SETTINGS / sizeof ARRAY_SETTINGS[0])
+
+static dcm_real *array_setting_ref(dcm_settings *s, size_t i)
+{
+    return (dcm_real *)((char *)s + ARRAY_SETTINGS[i].offset);
+}
+
 static PyObject *settings_to_dict(dcm_settings s)
 {
     PyObject *dict = PyDict_New();
-    for (size_t i = 0; dict && i < N_SETTINGS; i++) {
-        PyObject *v = PyFloat_FromDouble((double)*setting_ref(&s, i));
-        if (!v || PyDict_SetItemString(dict, SETTINGS_FIELDS[i].name, v) < 0) {
+    for (size_t i = 0; dict && i < N_SETTINGS + N_ARRAY_SETTINGS; i++) {
+        PyObject *v;
+        const char *name;
+        if (i < N_SETTINGS) {
+            name = SETTINGS_FIELDS[i].name;
+            v = PyFloat_FromDouble((double)*setting_ref(&s, i));
+        } else {
+            const array_field *f = &ARRAY_SETTINGS[i - N_SETTINGS];
+            name = f->name;
+            PyObject *t = real_tuple(array_setting_ref(&s, i - N_SETTINGS), f->count);
+            v = t ? PySequence_List(t) : NULL; /* lists, as the values read back from JSON */
+            Py_XDECREF(t);
+        }
+        if (!v || PyDict_SetItemString(dict, name, v) < 0) {
             Py_XDECREF(v);
             Py_CLEAR(dict);
             break;
@@ -70,6 +113,32 @@ static PyObject *settings_to_dict(dcm_settings s)
         Py_DECREF(v);
     }
     return dict;
+}
+
+/* A flat sequence of count numbers into dst (nested sequences are flattened first by the caller). */
+static int array_from_object(PyObject *value, const char *name, dcm_real *dst, Py_ssize_t count)
+{
+    PyObject *seq = PySequence_Fast(value, "");
+    if (!seq) {
+        PyErr_Format(PyExc_ValueError, "setting %s must be a sequence of %zd numbers", name, count);
+        return -1;
+    }
+    if (PySequence_Fast_GET_SIZE(seq) != count) {
+        PyErr_Format(PyExc_ValueError, "setting %s must hold %zd numbers, got %zd", name, count,
+                     PySequence_Fast_GET_SIZE(seq));
+        Py_DECREF(seq);
+        return -1;
+    }
+    for (Py_ssize_t k = 0; k < count; k++) {
+        double v = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(seq, k));
+        if (v == -1.0 && PyErr_Occurred()) {
+            Py_DECREF(seq);
+            return -1;
+        }
+        dst[k] = (dcm_real)v;
+    }
+    Py_DECREF(seq);
+    return 0;
 }
 
 /* Defaults overridden by the entries of obj (a dict, or None for the defaults alone). */
@@ -87,6 +156,16 @@ static int settings_from_object(PyObject *obj, dcm_settings *out)
     Py_ssize_t pos = 0;
     while (PyDict_Next(obj, &pos, &key, &value)) {
         const char *name = PyUnicode_Check(key) ? PyUnicode_AsUTF8(key) : NULL;
+        size_t a = 0;
+        while (name && a < N_ARRAY_SETTINGS && strcmp(name, ARRAY_SETTINGS[a].name) != 0) {
+            a++;
+        }
+        if (name && a < N_ARRAY_SETTINGS) {
+            if (array_from_object(value, name, array_setting_ref(out, a), ARRAY_SETTINGS[a].count) < 0) {
+                return -1;
+            }
+            continue;
+        }
         size_t i = 0;
         while (name && i < N_SETTINGS && strcmp(name, SETTINGS_FIELDS[i].name) != 0) {
             i++;
@@ -144,19 +223,6 @@ static PyObject *diagnostics_to_dict(const dcm_diagnostics *d)
     return dict;
 }
 
-static PyObject *real_tuple(const dcm_real *v, Py_ssize_t n)
-{
-    PyObject *t = PyTuple_New(n);
-    for (Py_ssize_t i = 0; t && i < n; i++) {
-        PyObject *x = PyFloat_FromDouble((double)v[i]);
-        if (!x) {
-            Py_CLEAR(t);
-            break;
-        }
-        PyTuple_SET_ITEM(t, i, x);
-    }
-    return t;
-}
 
 /* ---- streaming object ---- */
 

@@ -21,8 +21,9 @@ def test_defaults_mirror_the_c_library():
 
 
 def test_every_field_carries_its_unit():
-    # "_ratio" marks the dimensionless ones (gain multipliers, a fraction of the field)
-    units = ("_per_s", "_per_s2", "_m_s2", "_rad", "_rad_s", "_s", "_uT", "_ratio", "_m", "_m_s")
+    # "_ratio" marks the dimensionless ones (gain multipliers, a fraction of the field),
+    # "_matrix" a dimensionless matrix (the soft-iron correction)
+    units = ("_per_s", "_per_s2", "_m_s2", "_rad", "_rad_s", "_s", "_uT", "_ratio", "_m", "_m_s", "_matrix")
     for f in dataclasses.fields(estimator.DcmConfig):
         assert f.name.endswith(units), f.name
 
@@ -36,6 +37,8 @@ def test_every_field_carries_its_unit():
         ("gyro_bias_limit_rad_s", "0.2", "gyro_bias_limit_rad_s must be a finite number, got '0.2'"),
         ("gravity_kp_per_s", True, "gravity_kp_per_s must be a finite number, got True"),
         ("accel_trust_zero_m_s2", 0.5, "accel_trust_zero_m_s2 must exceed accel_trust_full_m_s2"),
+        ("mag_hard_iron_uT", (1.0, 2.0), r"mag_hard_iron_uT must be 3 finite numbers, got \(1.0, 2.0\)"),
+        ("mag_soft_iron_matrix", (1.0,) * 9, "mag_soft_iron_matrix must have a positive determinant"),
     ],
 )
 def test_invalid_values_are_refused_by_name(field, value, message):

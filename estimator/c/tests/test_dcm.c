@@ -404,6 +404,49 @@ static void test_baro_altitude(void)
     CHECK(dcm_get_diagnostics(&st).baro_updates == 1201, "baro updates %u", (unsigned)dcm_get_diagnostics(&st).baro_updates);
 }
 
+/* A reading distorted by hard iron h and soft iron W (m = W^-1 b + h) gives the true heading
+ * once the settings carry the calibration: the first sample sets heading outright, so it is
+ * right at once, to rounding of the 3x3 products; without it the same readings point more
+ * than 10 deg off. */
+static void test_mag_calibration_applied(void)
+{
+    const double field_ned_uT[3] = {20.0, 0.0, 45.0};
+    const double W[3][3] = {{1.10, 0.05, 0.00}, {0.05, 0.90, 0.02}, {0.00, 0.02, 1.00}};
+    const double W_inv[3][3] = {{0.91142, -0.05066, 0.00101}, {-0.05066, 1.11427, -0.02228}, {0.00101, -0.02228, 1.00045}};
+    const double h[3] = {25.0, -15.0, 20.0};
+    dcm_real truth[3][3], b[3], m[3], f[3];
+    dcm_from_euler((dcm_real)(10 * DEG), (dcm_real)(-5 * DEG), (dcm_real)(60 * DEG), truth);
+    rest_accel(truth, f);
+    body_field(truth, field_ned_uT, b);
+    for (int i = 0; i < 3; i++) {
+        m[i] = (dcm_real)(W_inv[i][0] * b[0] + W_inv[i][1] * b[1] + W_inv[i][2] * b[2] + h[i]);
+    }
+    double heading_deg[2];
+    for (int calibrated = 0; calibrated < 2; calibrated++) {
+        dcm_settings s = dcm_settings_default();
+        s.mag_offset_gain_ratio = 0; /* the settings' calibration alone */
+        for (int i = 0; calibrated && i < 3; i++) {
+            s.mag_hard_iron_uT[i] = (dcm_real)h[i];
+            for (int j = 0; j < 3; j++) {
+                s.mag_soft_iron_matrix[i][j] = (dcm_real)W[i][j];
+            }
+        }
+        dcm_state st;
+        CHECK(dcm_init(&st, &s), "calibration settings refused");
+        dcm_update_mag(&st, 0.0, m);
+        dcm_update_imu(&st, 0.0, (const dcm_real[3]){0, 0, 0}, f);
+        dcm_real rpy[3];
+        dcm_get_euler(&st, rpy);
+        heading_deg[calibrated] = rpy[2] / DEG;
+    }
+    /* W_inv is W's inverse to 5 digits: 1e-4 of the field, 0.01 deg of heading. */
+    CHECK(fabs(heading_deg[1] - 60.0) < 0.02, "calibrated heading %.4f deg, true 60", heading_deg[1]);
+    CHECK(fabs(heading_deg[0] - 60.0) > 10.0, "uncalibrated heading %.4f deg: the distortion is too weak to test", heading_deg[0]);
+    dcm_settings s = dcm_settings_default();
+    s.mag_soft_iron_matrix[2][2] = -1; /* a mirror */
+    CHECK(!dcm_settings_valid(&s), "a mirroring soft-iron matrix accepted");
+}
+
 int main(void)
 {
     test_default_settings_valid();
@@ -419,6 +462,7 @@ int main(void)
     test_gps_tilt_in_sustained_acceleration();
     test_gps_jump_rejected();
     test_baro_altitude();
+    test_mag_calibration_applied();
     printf("%s precision: %d failure(s)\n", PRECISION_NAME, failures);
     return failures ? 1 : 0;
 }
