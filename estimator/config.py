@@ -82,6 +82,10 @@ class DcmConfig:
     # The gravity integrator learns only while its error is below this angle (out of
     # start-up): an offset being followed leaves tenths of a degree, a take-off run degrees.
     integral_error_limit_rad: float = 0.05
+    # Gravity reference: the earth-axes specific force low-passed with this time constant, the
+    # filter turned with every correction (accelerations that come and go average out; 0: each
+    # sample on its own).
+    gravity_filter_time_s: float = 1.0
     # GPS and barometer aiding (see c/dcm.h). GPS latency compensated with a history of past
     # states: the consumer preset's u-blox NEO-M8N is given 0.11 s (PX4's EKF2_GPS_DELAY).
     gps_delay_s: float = 0.11
@@ -161,6 +165,7 @@ class DcmConfig:
             "baro_gain_per_s",
             "accel_offset_ki_per_s",
             "accel_offset_limit_m_s2",
+            "gravity_filter_time_s",
         )
         positive = (
             "gravity_m_s2",

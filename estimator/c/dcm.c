@@ -46,6 +46,7 @@ dcm_settings dcm_settings_default(void)
     s.rest_time_s = DCM_REAL(5);
     s.accel_noise_ref_m_s2 = DCM_REAL(1.5);
     s.integral_error_limit_rad = DCM_REAL(0.05);
+    s.gravity_filter_time_s = DCM_REAL(1);
     s.gps_delay_s = DCM_REAL(0.11);
     s.gps_tilt_speed_m_s = DCM_REAL(3);
     s.gps_max_interval_s = DCM_REAL(1);
@@ -94,7 +95,7 @@ bool dcm_settings_valid(const dcm_settings *s)
         s->gps_pos_gate_m,         s->gps_vel_gate_m_s,          s->gps_gate_growth_m_s2,
         s->gps_reset_time_s,       s->baro_gain_per_s,           s->baro_offset_time_s,
         s->accel_offset_ki_per_s,  s->accel_offset_limit_m_s2,   s->gps_heading_ratio,
-        s->gps_mag_vector_ratio,   s->mag_offset_gain_ratio,
+        s->gps_mag_vector_ratio,   s->mag_offset_gain_ratio,     s->gravity_filter_time_s,
     };
     if (!dcm_all_finite(fields, (int)(sizeof fields / sizeof fields[0])) || !dcm_all_finite(s->mag_hard_iron_uT, 3) ||
         !dcm_all_finite(&s->mag_soft_iron_matrix[0][0], 9)) {
@@ -127,7 +128,8 @@ bool dcm_settings_valid(const dcm_settings *s)
            s->gps_gate_growth_m_s2 >= 0 && s->gps_reset_time_s >= 0 && s->baro_gain_per_s >= 0 &&
            s->baro_offset_time_s > 0 && s->accel_offset_ki_per_s >= 0 && s->accel_offset_limit_m_s2 >= 0 &&
            s->gps_heading_ratio >= 0 && s->gps_heading_ratio <= 1 && s->gps_mag_vector_ratio >= 0 &&
-           s->gps_mag_vector_ratio <= 1 && s->mag_offset_gain_ratio >= 0 && s->mag_offset_gain_ratio <= 1;
+           s->gps_mag_vector_ratio <= 1 && s->mag_offset_gain_ratio >= 0 && s->mag_offset_gain_ratio <= 1 &&
+           s->gravity_filter_time_s >= 0;
 }
 
 /* Begin (again) the phase of raised gains that finds the attitude and gyro offset quickly. */
@@ -202,6 +204,7 @@ static void level_from_references(dcm_state *state)
         dcm_from_euler(roll, pitch, yaw, state->R);
     }
     state->attitude_initialised = true;
+    state->have_gravity_lp = false;
     state->pending_correction_rad[0] = state->pending_correction_rad[1] = state->pending_correction_rad[2] = DCM_REAL(0);
 }
 
@@ -821,6 +824,15 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
      * rotation: one exact rotation per sample instead of one per correction. */
     dcm_real *pending = state->pending_correction_rad;
     dcm_real dtheta[3] = {rate[0] * dt + pending[0], rate[1] * dt + pending[1], rate[2] * dt + pending[2]};
+    /* The filtered gravity turns with the corrections (not with the gyro): in earth axes the
+     * body-frame correction p is the rotation R p. */
+    dcm_real *glp = state->gravity_lp_m_s2;
+    dcm_real turn_e[3] = {dcm_dot3(state->R[0], pending), dcm_dot3(state->R[1], pending), dcm_dot3(state->R[2], pending)};
+    dcm_real turned[3];
+    dcm_cross3(turn_e, glp, turned);
+    for (int i = 0; i < 3; i++) {
+        glp[i] += turned[i];
+    }
     pending[0] = pending[1] = pending[2] = DCM_REAL(0);
     dcm_rotate_body(state->R, dtheta);
 
@@ -906,9 +918,31 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
         dcm_real u_earth[3] = {dcm_dot3(state->R[0], u), dcm_dot3(state->R[1], u), dcm_dot3(state->R[2], u)};
         gather_gravity_evidence(state, u_earth, norm, k, dt);
         d->gravity_evidence_s = state->gravity_evidence_s;
+        /* Filtered reference: the earth-axes down, low-passed; its error c = R^T (d x z). The
+         * filter sees a drift of the DCM (a wrong gyro offset) only after its time constant: a
+         * lag the raised gains of start-up would ring with, so start-up takes each sample. */
+        dcm_real kg = s->gravity_filter_time_s > DCM_REAL(0) ? dt / s->gravity_filter_time_s : DCM_REAL(1);
+        kg = kg > DCM_REAL(1) || !state->have_gravity_lp || d->in_startup ? DCM_REAL(1) : kg;
+        state->have_gravity_lp = true;
+        for (int i = 0; i < 3; i++) {
+            glp[i] += kg * (norm * u_earth[i] - glp[i]);
+        }
+        dcm_real glp_norm = dcm_norm3(glp);
         dcm_real error[3];
-        dcm_cross3(u, state->R[2], error);
-        dcm_real sin_error = dcm_norm3(error), cos_error = u_earth[2];
+        dcm_real sin_error, cos_error;
+        if (glp_norm > TINY) {
+            dcm_real inv_g = DCM_REAL(1) / glp_norm;
+            dcm_real ex = glp[1] * inv_g, ey = -glp[0] * inv_g;
+            for (int j = 0; j < 3; j++) {
+                error[j] = state->R[0][j] * ex + state->R[1][j] * ey;
+            }
+            sin_error = dcm_sqrt(ex * ex + ey * ey);
+            cos_error = glp[2] * inv_g;
+        } else {
+            dcm_cross3(u, state->R[2], error);
+            sin_error = dcm_norm3(error);
+            cos_error = u_earth[2];
+        }
         state->gravity_error_sin = sin_error;
         state->gravity_error_cos = cos_error;
         /* Trust: by |a|, and, unless the accelerations are known or the accelerometer has been

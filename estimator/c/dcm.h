@@ -120,6 +120,11 @@ typedef struct {
      * loop is following leaves an error of offset / kp (a few tenths of a degree), while a
      * sudden sustained acceleration (a take-off run: 0.1-0.25 g, 6-14 deg) shows as a larger one. */
     dcm_real integral_error_limit_rad;   /* 0.05 (3 deg) */
+    /* The gravity reference is the specific force in earth axes, low-passed with this time
+     * constant, its filter turned with every correction of the DCM (in the frame of the gyro
+     * integration, as VQF filters it): accelerations that come and go integrate to a bounded
+     * velocity and average out there, while gravity stays. 0: each sample on its own. */
+    dcm_real gravity_filter_time_s;      /* 1 */
 
     /* ---- GPS and barometer aiding (dcm_update_gps, dcm_update_baro) ---- */
     /* GPS latency: a fix arriving at t is compared with the state at t - gps_delay_s, taken
@@ -265,6 +270,8 @@ typedef struct {
     dcm_real accel_norm_lp_m_s2;      /* low-passed |a| (after any aiding) */
     dcm_real accel_norm_ref_m_s2;     /* |a| learnt in quiet motion (g plus offset effects) */
     dcm_real accel_dir_lp[3];         /* low-passed measured down direction, earth axes */
+    dcm_real gravity_lp_m_s2[3];      /* low-passed measured down (specific force negated), earth axes */
+    bool have_gravity_lp;
     dcm_real accel_dir_anchor[3];     /* where that direction stood when the evidence began */
     dcm_real gravity_evidence_s;      /* how long the accelerometer has looked like gravity */
     dcm_real steady_s;                /* how long its earth-axes direction has held still */

@@ -48,7 +48,7 @@ static const field SETTINGS_FIELDS[] = {
     SETTING(gps_pos_gate_m), SETTING(gps_vel_gate_m_s), SETTING(gps_gate_growth_m_s2),
     SETTING(gps_reset_time_s), SETTING(baro_gain_per_s), SETTING(baro_offset_time_s),
     SETTING(accel_offset_ki_per_s), SETTING(accel_offset_limit_m_s2), SETTING(gps_heading_ratio),
-    SETTING(gps_mag_vector_ratio), SETTING(mag_offset_gain_ratio),
+    SETTING(gps_mag_vector_ratio), SETTING(mag_offset_gain_ratio), SETTING(gravity_filter_time_s),
 };
 #define N_SETTINGS (sizeof SETTINGS_FIELDS / sizeof SETTINGS_FIELDS[0])
 
