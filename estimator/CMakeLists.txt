@@ -12,6 +12,11 @@ find_library(DCM_LIBM m)
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(DCM_DEFAULT_OPT -O2)
 endif()
+# The core never reads errno: without this, every sqrt carries a check and a libm call for
+# the errno a negative argument would set.
+if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
+  list(APPEND DCM_DEFAULT_OPT -fno-math-errno)
+endif()
 include(CheckIPOSupported)
 check_ipo_supported(RESULT DCM_IPO OUTPUT DCM_IPO_MESSAGE LANGUAGES C)
 

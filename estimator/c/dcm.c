@@ -159,6 +159,9 @@ bool dcm_init(dcm_state *state, const dcm_settings *settings)
                                                                                         : dcm_cos(s->heading_reject_angle_rad);
     state->inv_startup_time = s->startup_time_s > DCM_REAL(0) ? DCM_REAL(1) / s->startup_time_s : DCM_REAL(0);
     state->inv_motion_time = DCM_REAL(1) / s->motion_filter_time_s;
+    state->spin_integral_limit2 = s->spin_integral_limit_rad_s * s->spin_integral_limit_rad_s;
+    state->rejection_spin_limit2 = s->rejection_spin_limit_rad_s * s->rejection_spin_limit_rad_s;
+    state->turn_trust_rate2 = s->turn_trust_rate_rad_s * s->turn_trust_rate_rad_s;
     state->cos_recovery_angle = dcm_cos(s->recovery_angle_rad);
     state->cos_integral_limit = s->integral_error_limit_rad >= DCM_REAL(3.14159265358979)
                                     ? DCM_REAL(-2)
@@ -335,8 +338,7 @@ static bool accept_gravity(dcm_state *state, dcm_real cos_error, dcm_real dt)
 {
     dcm_diagnostics *d = &state->diag;
     const dcm_settings *s = &state->settings;
-    if (d->in_startup || cos_error >= state->cos_gravity_reject ||
-        d->spin_rate_rad_s > s->rejection_spin_limit_rad_s) {
+    if (d->in_startup || cos_error >= state->cos_gravity_reject || state->spin2_rad2_s2 > state->rejection_spin_limit2) {
         state->fallback_s = DCM_REAL(0);
         d->gravity_rejected = false;
         d->gravity_recovering = d->gravity_recovering && d->in_startup;
@@ -369,8 +371,7 @@ static bool accept_gravity(dcm_state *state, dcm_real cos_error, dcm_real dt)
 static bool accept_heading(dcm_state *state, dcm_real cos_error, dcm_real field_trust, dcm_real dt)
 {
     dcm_diagnostics *d = &state->diag;
-    if (d->in_startup || cos_error >= state->cos_heading_reject ||
-        d->spin_rate_rad_s > state->settings.rejection_spin_limit_rad_s) {
+    if (d->in_startup || cos_error >= state->cos_heading_reject || state->spin2_rad2_s2 > state->rejection_spin_limit2) {
         state->heading_rejected_s = DCM_REAL(0);
         d->heading_rejected = d->heading_recovering = false;
         return true;
@@ -597,7 +598,7 @@ static void gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3],
         eb[j] = state->R[0][j] * e[0] + state->R[1][j] * e[1] + state->R[2][j] * e[2];
         state->pending_correction_rad[j] += kp * eb[j];
     }
-    if (d->spin_rate_rad_s <= s->spin_integral_limit_rad_s && dcm_norm3(e) < s->integral_error_limit_rad) {
+    if (state->spin2_rad2_s2 <= state->spin_integral_limit2 && dcm_norm3(e) < s->integral_error_limit_rad) {
         integrate_bias(state, eb, s->gravity_ki_per_s2 * startup * w * T);
     }
 }
@@ -841,15 +842,16 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
     dcm_real startup = startup_factor(state);
     d->in_startup = startup > DCM_REAL(1);
     state->startup_elapsed_s += dt;
+    /* Rates are compared squared: no square root per sample (the diagnostics take it). */
     dcm_real spin2 = dcm_dot3(rate, rate);
-    dcm_real spin = dcm_sqrt(spin2);
-    d->spin_rate_rad_s = spin;
+    state->spin2_rad2_s2 = spin2;
     dcm_real spin_factor = DCM_REAL(1);
-    if (spin > s->spin_gain_ref_rad_s) {
-        spin_factor = spin / s->spin_gain_ref_rad_s;
+    if (spin2 > s->spin_gain_ref_rad_s * s->spin_gain_ref_rad_s) {
+        spin_factor = dcm_sqrt(spin2) / s->spin_gain_ref_rad_s;
         spin_factor = spin_factor > s->spin_gain_max_ratio ? s->spin_gain_max_ratio : spin_factor;
     }
-    bool integrate = spin <= s->spin_integral_limit_rad_s;
+    bool integrate = spin2 <= state->spin_integral_limit2;
+    bool fast_spin = spin2 > state->rejection_spin_limit2;
     d->gain_factor = startup * spin_factor;
 
     /* Sustained rate: the bias-corrected rate in earth axes, low-passed. A turn or a loop
@@ -860,8 +862,7 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
     for (int i = 0; i < 3; i++) {
         turn_lp[i] += k * (dcm_dot3(state->R[i], rate) - turn_lp[i]);
     }
-    dcm_real turn = dcm_norm3(turn_lp);
-    d->turn_rate_rad_s = turn;
+    dcm_real turn2 = dcm_dot3(turn_lp, turn_lp);
 
     /* Rest and accelerometer noise, from the accelerometer's deviation from its own mean. */
     dcm_real dev2 = DCM_REAL(0);
@@ -874,8 +875,9 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
      * falling with five (a lull in turbulence is not quiet). */
     dcm_real noise_k = dev2 > state->accel_noise_lp_m2_s4 ? k : DCM_REAL(0.2) * k;
     state->accel_noise_lp_m2_s4 += noise_k * (dev2 - state->accel_noise_lp_m2_s4);
-    d->accel_noise_m_s2 = dcm_sqrt(state->accel_noise_lp_m2_s4);
-    bool still = spin <= s->rest_rate_rad_s && dev2 <= s->rest_accel_m_s2 * s->rest_accel_m_s2;
+    dcm_real noise2 = state->accel_noise_lp_m2_s4;
+    bool quiet = noise2 <= s->rest_accel_m_s2 * s->rest_accel_m_s2;
+    bool still = spin2 <= s->rest_rate_rad_s * s->rest_rate_rad_s && dev2 <= s->rest_accel_m_s2 * s->rest_accel_m_s2;
     if (d->in_startup && !still && state->rest_s >= s->rest_time_s) {
         /* Motion begins after a long enough rest in start-up: tilt and offset were found at
          * rest, and raised gains would now follow (and never reject) the accelerations of a
@@ -884,8 +886,8 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
     }
     state->rest_s = still ? state->rest_s + dt : DCM_REAL(0);
     d->at_rest = state->rest_s >= s->motion_filter_time_s;
-    dcm_real noise_factor =
-        DCM_REAL(1) / (DCM_REAL(1) + state->accel_noise_lp_m2_s4 / (s->accel_noise_ref_m_s2 * s->accel_noise_ref_m_s2));
+    state->accel_quiet = quiet;
+    dcm_real noise_ref2 = s->accel_noise_ref_m_s2 * s->accel_noise_ref_m_s2;
 
     /* Gravity reference, compared with the DCM at this sample's own instant. The measured
      * down direction in body axes is u = R^T a + omega x (v, 0, 0) - f, normalised: the
@@ -952,15 +954,14 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
         /* Shaken (turbulence) while not turning: accelerations that come and go around
          * gravity; the sample's |a| says little and the low-passed direction wanders. Every
          * sample is then trusted alike, less the stronger the shaking, and none is rejected. */
-        bool shaken = d->accel_noise_m_s2 > DCM_REAL(2) * s->accel_noise_ref_m_s2 && turn < DCM_REAL(3) * s->turn_trust_rate_rad_s;
-        dcm_real trust = shaken ? DCM_REAL(2) * s->accel_noise_ref_m_s2 / d->accel_noise_m_s2
+        bool shaken = noise2 > DCM_REAL(4) * noise_ref2 && turn2 < DCM_REAL(9) * state->turn_trust_rate2;
+        dcm_real trust = shaken ? DCM_REAL(2) * s->accel_noise_ref_m_s2 / dcm_sqrt(noise2)
                                 : accel_trust(s, state->accel_norm_lp_m_s2);
         bool compensated = state->have_forward_speed && !d->in_startup;
         if (!d->in_startup && !compensated && state->gravity_evidence_s < s->recovery_time_s) {
-            dcm_real x = turn / s->turn_trust_rate_rad_s;
-            trust /= DCM_REAL(1) + x * x;
+            trust /= DCM_REAL(1) + turn2 / state->turn_trust_rate2;
         }
-        if (spin > s->rejection_spin_limit_rad_s) {
+        if (fast_spin) {
             trust = DCM_REAL(1);
         }
         /* Rejection looks at the low-passed direction: sustained accelerations (a turn, a
@@ -996,12 +997,13 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
                 /* Beyond integral_error_limit_rad (out of start-up and fast spin) the
                  * integrator holds: an offset being followed leaves offset / kp, a sudden
                  * sustained acceleration (a take-off run) a larger error. */
-                dcm_real w = (!d->in_startup && spin <= s->rejection_spin_limit_rad_s &&
+                dcm_real w = (!d->in_startup && !fast_spin &&
                               cos_error < state->cos_integral_limit) ? DCM_REAL(0) : DCM_REAL(1);
                 /* Raised integral gain only while the accelerometer is quiet (its noise below
                  * rest_accel_m_s2): shaken, the reference carries accelerations to be averaged,
                  * not learnt. */
-                dcm_real startup_now = d->accel_noise_m_s2 <= s->rest_accel_m_s2 ? startup_factor(state) : DCM_REAL(1);
+                dcm_real startup_now = quiet ? startup_factor(state) : DCM_REAL(1);
+                dcm_real noise_factor = DCM_REAL(1) / (DCM_REAL(1) + noise2 / noise_ref2);
                 integrate_bias(state, error,
                                s->gravity_ki_per_s2 * startup_now * startup_now * trust * trust * noise_factor * w * dt);
             }
@@ -1168,7 +1170,7 @@ void dcm_update_mag(dcm_state *state, double t_s, const dcm_real mag_raw_uT[3])
     startup = heading_startup > startup ? heading_startup : startup;
     state->heading_startup_elapsed_s += dt;
     dcm_real step = s->heading_kp_per_s * startup * trust * dt;
-    dcm_real startup_ki = d->accel_noise_m_s2 <= s->rest_accel_m_s2 ? startup : DCM_REAL(1); /* quiet only */
+    dcm_real startup_ki = state->accel_quiet ? startup : DCM_REAL(1); /* quiet only */
     if (step > DCM_REAL(1)) {
         step = DCM_REAL(1); /* never rotate past the reference in one update */
     }
@@ -1209,7 +1211,7 @@ void dcm_update_mag(dcm_state *state, double t_s, const dcm_real mag_raw_uT[3])
      * GPS keeps tilt (then the vector comparison above is free of that). */
     dcm_real tilt_trust = d->gravity_rejected ? DCM_REAL(0) : d->accel_trust;
     tilt_trust = w > tilt_trust ? w : tilt_trust;
-    if (d->spin_rate_rad_s <= s->spin_integral_limit_rad_s && cos_error >= state->cos_heading_reject &&
+    if (state->spin2_rad2_s2 <= state->spin_integral_limit2 && cos_error >= state->cos_heading_reject &&
         tilt_trust > DCM_REAL(0)) {
         integrate_bias(state, error_body, s->heading_ki_per_s2 * startup_ki * startup_ki * trust * tilt_trust * dt);
     }
@@ -1295,8 +1297,12 @@ void dcm_get_outputs(const dcm_state *state, dcm_real *R_body_to_ned, dcm_real q
 
 dcm_diagnostics dcm_get_diagnostics(const dcm_state *state)
 {
-    /* The error angles are kept as sine and cosine, and only turned into angles here. */
+    /* The error angles are kept as sine and cosine, rates and noise squared, and only turned
+     * into angles and magnitudes here. */
     dcm_diagnostics d = state->diag;
+    d.spin_rate_rad_s = dcm_sqrt(state->spin2_rad2_s2);
+    d.turn_rate_rad_s = dcm_norm3(state->turn_rate_lp_rad_s);
+    d.accel_noise_m_s2 = dcm_sqrt(state->accel_noise_lp_m2_s4);
     d.gravity_error_rad = dcm_atan2(state->gravity_error_sin, state->gravity_error_cos);
     d.heading_error_rad = dcm_atan2(state->heading_error_sin, state->heading_error_cos);
     return d;

@@ -7,8 +7,10 @@
 /* Beyond this (row length or X.Y error) the matrix is no longer a rotation worth repairing. */
 #define RENORM_BROKEN_LIMIT DCM_REAL(0.5)
 /* Below this rotation angle the sin/cos ratios of Rodrigues' formula come from their series,
- * truncated after the theta^4 terms: the first omitted term, theta^6 / 5040, is under 2e-16. */
-#define SMALL_ANGLE_RAD DCM_REAL(1e-2)
+ * truncated after the theta^10 terms: the first omitted ones, theta^12 / 13! and theta^12 / 14!,
+ * are under 1e-16 (0.3 rad in one sample is 4900 deg/s at 286 Hz), so libm's sine is never
+ * called at the rates real gyros measure. */
+#define SMALL_ANGLE_RAD DCM_REAL(0.3)
 /* cos(pitch)^2 below which the ZYX angles are treated as gimbal-locked. */
 #ifdef DCM_SINGLE_PRECISION
 #define GIMBAL_LOCK_COS2 DCM_REAL(1e-10)
@@ -25,8 +27,15 @@ void dcm_rotate_body(dcm_real R[][3], const dcm_real dtheta_rad[3])
     dcm_real t2 = wx * wx + wy * wy + wz * wz;
     dcm_real a, b;
     if (t2 < SMALL_ANGLE_RAD * SMALL_ANGLE_RAD) {
-        a = DCM_REAL(1) - t2 / DCM_REAL(6) * (DCM_REAL(1) - t2 / DCM_REAL(20));
-        b = DCM_REAL(0.5) - t2 / DCM_REAL(24) * (DCM_REAL(1) - t2 / DCM_REAL(30));
+        /* sin t / t = sum (-t^2)^k / (2k + 1)!, (1 - cos t) / t^2 = sum (-t^2)^k / (2k + 2)!. */
+        a = DCM_REAL(1) -
+            t2 * (DCM_REAL(1.0 / 6) -
+                  t2 * (DCM_REAL(1.0 / 120) -
+                        t2 * (DCM_REAL(1.0 / 5040) - t2 * (DCM_REAL(1.0 / 362880) - t2 * DCM_REAL(1.0 / 39916800)))));
+        b = DCM_REAL(0.5) -
+            t2 * (DCM_REAL(1.0 / 24) -
+                  t2 * (DCM_REAL(1.0 / 720) -
+                        t2 * (DCM_REAL(1.0 / 40320) - t2 * (DCM_REAL(1.0 / 3628800) - t2 * DCM_REAL(1.0 / 479001600)))));
     } else {
         dcm_real t = dcm_sqrt(t2);
         dcm_real s = dcm_sin(DCM_REAL(0.5) * t) / (DCM_REAL(0.5) * t);
