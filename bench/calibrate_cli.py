@@ -6,7 +6,8 @@ the pipeline saves them). The magnetometer stream is fitted with an ellipsoid
 (``bench.magcal``) and the result written as JSON: ``hard_iron_uT`` (3), ``soft_iron``
 (3x3; ``m_corrected = soft_iron @ (m - hard_iron_uT)``), ``field_uT``, the quality figures and
 the source. When the input carries the sensor layer's injected values, the errors against
-them are printed too.
+them are printed too. The estimator loads the file as an override:
+``bench run S.toml --estimator dcm:mag_calibration=FILE``.
 
 Exit codes: 0 written, 1 the data cannot give a calibration (the message says what is
 missing), 2 bad input (unreadable or unsupported file).
@@ -127,7 +128,7 @@ def _cmd_calibrate(args) -> int:
             "(relative Frobenius)"
         )
     cal.save(args.output)
-    print(f"wrote {args.output}")
+    print(f"wrote {args.output} (use it: --estimator dcm:mag_calibration={args.output})")
     return EXIT_OK
 
 

@@ -5,7 +5,8 @@ filters from PyPI, VQF (`vqf`) and x-io Fusion (`imufusion`), attitude only. A u
 their own with ``register(name, fn)`` or an entry point in the ``dcm_bench.estimators``
 group of their own package (the entry point names a callable ``fn(measurements) -> Estimate``).
 
-A name may carry DCM configuration overrides: ``dcm:gravity_kp_per_s=0.02,heading_ki_per_s2=0``.
+A name may carry DCM configuration overrides: ``dcm:gravity_kp_per_s=0.02,heading_ki_per_s2=0``;
+``dcm:mag_calibration=FILE`` loads a magnetometer calibration ``bench calibrate`` wrote.
 """
 
 from __future__ import annotations
@@ -19,8 +20,11 @@ import numpy as np
 import estimator
 from contracts import GRAVITY_M_S2, Estimate, Measurements, dcm_from_quaternion_wxyz
 
+from .magcal import CalibrationError, MagCalibration
+
 EstimatorFn = Callable[[Measurements], Estimate]
 ENTRY_POINT_GROUP = "dcm_bench.estimators"
+MAG_CALIBRATION = "mag_calibration"  # the override naming a calibration file, not a DcmConfig field
 
 
 class EstimatorError(ValueError):
@@ -28,11 +32,19 @@ class EstimatorError(ValueError):
 
 
 def _dcm(
-    meas: Measurements, precision: str = "double", use_mag: bool = True, use_gps: bool = True, **overrides
+    meas: Measurements,
+    precision: str = "double",
+    use_mag: bool = True,
+    use_gps: bool = True,
+    mag_calibration: MagCalibration | None = None,
+    **overrides,
 ) -> Estimate:
-    """The DCM estimator, told only what a user would configure (the local declination; the
-    GPS delay stays the receiver-class default, never the true one in meta)."""
+    """The DCM estimator, told only what a user would configure (the local declination, a
+    magnetometer calibration; the GPS delay stays the receiver-class default, never the true
+    one in meta)."""
     config = estimator.DcmConfig(**{"mag_declination_rad": meas.meta["mag_declination_rad"], **overrides})
+    if mag_calibration is not None:
+        config = mag_calibration.configure(config)
     streams = dict(mag_t_s=meas.mag_t_s, mag_uT=meas.mag_uT) if use_mag else {}
     if use_gps:
         streams.update(
@@ -169,14 +181,21 @@ def description(name: str) -> str:
     return _DESCRIPTIONS.get(name, "registered through an entry point")
 
 
-def _parse_overrides(base: str, text: str) -> dict[str, float]:
+def _parse_overrides(base: str, text: str) -> dict[str, float | MagCalibration]:
     fields = {f.name for f in dataclasses.fields(estimator.DcmConfig)}
     out = {}
     for item in text.split(","):
         key, sep, value = item.partition("=")
         key = key.strip()
+        if sep and key == MAG_CALIBRATION:
+            try:
+                out[key] = MagCalibration.load(value.strip())
+            except CalibrationError as exc:
+                raise EstimatorError(f"estimator {base}: override {MAG_CALIBRATION}: {exc}") from None
+            continue
         if not sep or key not in fields:
-            raise EstimatorError(f"estimator {base}: override {item!r} is not KEY=VALUE with KEY one of {', '.join(sorted(fields))}")
+            keys = ", ".join(sorted(fields | {MAG_CALIBRATION}))
+            raise EstimatorError(f"estimator {base}: override {item!r} is not KEY=VALUE with KEY one of {keys}")
         try:
             out[key] = float(value)
         except ValueError:
@@ -198,8 +217,10 @@ def resolve(spec: str) -> tuple[str, EstimatorFn]:
     if not base.startswith("dcm"):
         raise EstimatorError(f"estimator {base!r} takes no configuration overrides ({spec!r})")
     kwargs = _parse_overrides(base, overrides)
-    try:
-        estimator.DcmConfig(**kwargs)
+    try:  # built once here so that a bad setting fails before anything is flown
+        config = estimator.DcmConfig(**{k: v for k, v in kwargs.items() if k != MAG_CALIBRATION})
+        if MAG_CALIBRATION in kwargs:
+            kwargs[MAG_CALIBRATION].configure(config)
     except (TypeError, ValueError) as exc:
         raise EstimatorError(f"estimator {spec!r}: {exc}") from None
     return spec, lambda meas: fn(meas, **kwargs)

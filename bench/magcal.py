@@ -30,11 +30,15 @@ import json
 import math
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.optimize import least_squares
 
 from contracts import write_atomically
+
+if TYPE_CHECKING:
+    from estimator import DcmConfig
 
 COVERAGE_CELLS = 20
 MIN_CELL_SAMPLES = 3
@@ -99,6 +103,7 @@ class MagCalibration:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> MagCalibration:
+        """Read a file ``save`` wrote; CalibrationError names the file and the field at fault."""
         path = Path(path)
         try:
             doc = json.loads(path.read_text())
@@ -106,16 +111,36 @@ class MagCalibration:
             raise CalibrationError(f"{path}: not a readable calibration file ({exc})") from None
         if not isinstance(doc, dict) or doc.get("kind") != FORMAT:
             raise CalibrationError(f"{path}: not a {FORMAT} file")
-        q = doc.get("quality", {})
-        h = np.asarray(doc["hard_iron_uT"], dtype=np.float64)
-        W = np.asarray(doc["soft_iron"], dtype=np.float64)
-        if h.shape != (3,) or W.shape != (3, 3):
-            raise CalibrationError(f"{path}: hard_iron_uT must be 3 numbers and soft_iron 3x3")
-        return cls(
-            h, W, float(doc["field_uT"]), float(q.get("rms_uT", math.nan)), float(q.get("coverage", math.nan)),
-            float(q.get("condition_number", math.nan)), int(q.get("n_samples", 0)), bool(q.get("refined", False)),
-            str(doc.get("source", "")),
-        )
+        h = _field_array(path, doc, "hard_iron_uT", (3,), "3 numbers (uT)")
+        W = _field_array(path, doc, "soft_iron", (3, 3), "a 3x3 matrix")
+        if not np.linalg.det(W) > 0:
+            raise CalibrationError(f"{path}: soft_iron: determinant {np.linalg.det(W):.3g}, a correction must have a positive one")
+        field = _field_array(path, doc, "field_uT", (), "a positive number (uT)")
+        if not field > 0:
+            raise CalibrationError(f"{path}: field_uT = {doc['field_uT']!r}: must be a positive number (uT)")
+        q = doc.get("quality", {}) if isinstance(doc.get("quality"), dict) else {}
+        try:  # the quality figures are for reading only: a file without them still loads
+            quality = (float(q.get("rms_uT", math.nan)), float(q.get("coverage", math.nan)),
+                       float(q.get("condition_number", math.nan)), int(q.get("n_samples", 0)))
+        except (TypeError, ValueError) as exc:
+            raise CalibrationError(f"{path}: quality: {exc}") from None
+        return cls(h, W, float(field), *quality, bool(q.get("refined", False)), str(doc.get("source", "")))
+
+    def configure(self, config: DcmConfig) -> DcmConfig:
+        """``config`` set to apply this calibration to every reading before anything else."""
+        return config.with_mag_calibration(self.hard_iron_uT, self.soft_iron)
+
+
+def _field_array(path: Path, doc: dict, key: str, shape: tuple, what: str) -> np.ndarray:
+    if key not in doc:
+        raise CalibrationError(f"{path}: {key} is missing ({what})")
+    try:
+        value = np.asarray(doc[key], dtype=np.float64)
+    except (TypeError, ValueError):
+        value = None
+    if value is None or value.shape != shape or not np.all(np.isfinite(value)):
+        raise CalibrationError(f"{path}: {key} = {doc[key]!r}: must be {what}")
+    return value
 
 
 # --- directions ------------------------------------------------------------------------
@@ -358,3 +383,38 @@ def heading_error_deg(truth, meas, cal: MagCalibration | None = None) -> dict[st
     B = np.asarray(meas.meta["earth_field_ned_uT"])
     err = np.angle(np.exp(1j * (np.arctan2(m_ned[:, 1], m_ned[:, 0]) - math.atan2(B[1], B[0]))))
     return {"rms_deg": float(np.degrees(np.sqrt(np.mean(err**2)))), "max_deg": float(np.degrees(np.max(np.abs(err))))}
+
+
+def online_hard_iron_uT(meas, config: DcmConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The hard iron the estimator's online offset learner holds after each magnetometer
+    reading, streaming ``meas`` (IMU, magnetometer, GPS, barometer, merged by time as
+    ``estimator.replay`` merges them) through ``estimator.DcmEstimator``.
+
+    The learner works on readings ``config`` has already calibrated, ``m_cal = S (m - h)``; its
+    offset o there is the raw-axes centre ``h + S^-1 o``, which is what is returned, so it
+    compares with the injected hard iron whatever calibration is loaded. Returns
+    (mag_t_s (N,), hard iron (N, 3) uT).
+    """
+    import estimator
+
+    est = estimator.DcmEstimator(config)
+    S = np.reshape(config.mag_soft_iron_matrix, (3, 3))
+    h = np.asarray(config.mag_hard_iron_uT)
+    # at equal times the IMU goes first, then magnetometer, GPS and barometer, as in replay
+    streams = (meas.imu_t_s, meas.mag_t_s, meas.gps_available_t_s, meas.baro_t_s)
+    t = np.concatenate(streams)
+    kind = np.concatenate([np.full(len(s), k) for k, s in enumerate(streams)])
+    index = np.concatenate([np.arange(len(s)) for s in streams])
+    order = np.lexsort((kind, t))
+    offsets = np.empty((len(meas.mag_t_s), 3))
+    for k, i in zip(kind[order], index[order]):
+        if k == 0:
+            est.update_imu(meas.imu_t_s[i], meas.gyro_rad_s[i], meas.accel_m_s2[i])
+        elif k == 1:
+            est.update_mag(meas.mag_t_s[i], meas.mag_uT[i])
+            offsets[i] = est.mag_offset_uT
+        elif k == 2:
+            est.update_gps(meas.gps_available_t_s[i], meas.gps_pos_ned_m[i], meas.gps_vel_ned_m_s[i])
+        else:
+            est.update_baro(meas.baro_t_s[i], meas.baro_pressure_pa[i])
+    return meas.mag_t_s.copy(), h + np.linalg.solve(S, offsets.T).T

@@ -43,3 +43,41 @@ def test_unknown_names_and_bad_overrides_are_named():
         resolve("dcm:kp=1")
     with pytest.raises(EstimatorError, match="takes no configuration overrides"):
         resolve("vqf:gravity_kp_per_s=1")
+
+
+def _calibration_file(path, **fields):
+    import json
+
+    doc = {"kind": "mag_calibration", "hard_iron_uT": [21.0, -13.0, 8.0], "soft_iron": [[0.9, 0, 0], [0, 1.1, 0], [0, 0, 1.0]],
+           "field_uT": 48.4, **fields}
+    path.write_text(json.dumps({k: v for k, v in doc.items() if v is not None}))
+    return path
+
+
+def test_a_calibration_file_is_an_override(tmp_path):
+    good = _calibration_file(tmp_path / "mag.json")
+    label, _ = resolve(f"dcm:mag_calibration={good},gravity_kp_per_s=0.1")
+    assert label == f"dcm:mag_calibration={good},gravity_kp_per_s=0.1"  # the results folder keeps it
+
+
+@pytest.mark.parametrize("fields, message", [
+    ({"hard_iron_uT": None}, r"mag\.json: hard_iron_uT is missing \(3 numbers \(uT\)\)"),
+    ({"hard_iron_uT": [1.0, 2.0]}, r"mag\.json: hard_iron_uT = \[1\.0, 2\.0\]: must be 3 numbers"),
+    ({"soft_iron": [[1, 0, 0], [0, 1, 0], [0, 0, "x"]]}, r"mag\.json: soft_iron = .*: must be a 3x3 matrix"),
+    ({"soft_iron": [[1, 0, 0], [0, 1, 0], [0, 0, -1]]}, r"mag\.json: soft_iron: determinant -1, a correction must have a positive one"),
+    ({"field_uT": 0}, r"mag\.json: field_uT = 0: must be a positive number"),
+    ({"kind": "scores"}, r"mag\.json: not a mag_calibration file"),
+])
+def test_a_bad_calibration_file_is_named_with_its_field(tmp_path, fields, message):
+    bad = _calibration_file(tmp_path / "mag.json", **fields)
+    with pytest.raises(EstimatorError, match=r"estimator dcm: override mag_calibration: .*" + message):
+        resolve(f"dcm:mag_calibration={bad}")
+
+
+def test_a_missing_calibration_file_fails_before_flying(tmp_path, capsys):
+    missing = tmp_path / "nope.json"
+    args = ["run", str(SMOKE), "--out", str(tmp_path / "r"), "--cache-dir", str(tmp_path / "c"),
+            "--estimator", f"dcm:mag_calibration={missing}"]
+    assert main(args) == 2
+    assert f"{missing}: not a readable calibration file" in capsys.readouterr().err
+    assert not (tmp_path / "c").exists()  # nothing flown
