@@ -1,4 +1,4 @@
-"""Magnetometer calibration end to end: issue 8's targets on the rig with the consumer profile.
+"""Magnetometer calibration end to end: the targets on the rig with the consumer profile.
 
 1. ``bench calibrate scenarios/rig-tumble.toml``: the batch ellipsoid fit against the injected
    hard and soft iron (targets: hard iron within 1 % of the field, soft iron within 1 %

@@ -1,5 +1,5 @@
 """The magnetometer calibration in use: the file loaded by the estimator, heading before and
-after on a quadrotor flight of the same sensor unit, and the online offset learner (issue 8's
+after on a quadrotor flight of the same sensor unit, and the online offset learner (the
 targets on the rig with the consumer profile)."""
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ def _online_error_ratio(meas, config) -> float:
     "0.6 % with the check off and the batch soft iron loaded)"
 ))
 def test_online_cancellation_within_2_percent_of_the_field_after_tumbling(tumble_measurements):
-    """Issue 8's target for the online learner alone (no calibration loaded), on the
+    """The target for the online learner alone (no calibration loaded), on the
     fixture's 58 s of tumbling (2 s at rest first)."""
     config = estimator.DcmConfig(mag_declination_rad=tumble_measurements.meta["mag_declination_rad"])
     assert _online_error_ratio(tumble_measurements, config) < 0.02

@@ -40,7 +40,7 @@ def test_synthetic_ellipsoid_is_recovered(refine):
 
 
 def test_rig_tumble_meets_the_calibration_targets(tumble_measurements):
-    """Issue 8's targets on the consumer profile: hard iron within 1 % of the field, soft iron
+    """The targets on the consumer profile: hard iron within 1 % of the field, soft iron
     within 1 % (relative Frobenius), corrected magnitude RMS at most 1 %."""
     cal = calibrate_measurements(tumble_measurements)
     e = compare_with_injected(cal, tumble_measurements)

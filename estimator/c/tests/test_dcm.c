@@ -345,7 +345,7 @@ static void test_gps_tilt_in_sustained_acceleration(void)
     dcm_get_euler(&st, rpy);
     dcm_get_navigation(&st, v, p, NULL);
     dcm_diagnostics d = dcm_get_diagnostics(&st);
-    /* True attitude is level; 0.5 deg is the target for tilt with GPS. */
+    /* True attitude is level; 0.5 deg is the target for tilt with GPS. */
     CHECK(fabs((double)rpy[0]) < 0.5 * DEG && fabs((double)rpy[1]) < 0.5 * DEG, "roll %g pitch %g deg",
           (double)rpy[0] / DEG, (double)rpy[1] / DEG);
     CHECK(d.gps_updates > 500 && d.gps_innovation_rejections == 0, "updates %u rejections %u", (unsigned)d.gps_updates,
