@@ -380,7 +380,9 @@ static bool accept_heading(dcm_state *state, dcm_real cos_error, dcm_real field_
     if (d->heading_recovering) {
         return true;
     }
-    if (field_trust > DCM_REAL(0) && d->accel_trust >= DCM_REAL(0.5) && !d->gravity_rejected) {
+    /* Tilt is trusted from gravity, or from GPS (which also keeps gravity's trust low). */
+    bool tilt_trusted = (d->accel_trust >= DCM_REAL(0.5) && !d->gravity_rejected) || state->gps_tilt_active >= DCM_REAL(0.5);
+    if (field_trust > DCM_REAL(0) && tilt_trusted) {
         state->heading_rejected_s += dt;
     }
     if (state->heading_rejected_s > state->settings.recovery_time_s) {
@@ -1164,13 +1166,15 @@ void dcm_update_mag(dcm_state *state, double t_s, const dcm_real mag_raw_uT[3])
     if (!(trust > DCM_REAL(0)) || !(dt > DCM_REAL(0))) {
         return;
     }
-    /* Start-up gains: the common phase, or the heading's own after a heading recovery. */
-    dcm_real startup = startup_factor(state);
+    /* Start-up gains: the common phase, or the heading's own after a heading recovery. The
+     * raised integral gain belongs to the common phase only (a turn-on offset to find), not
+     * to a recovery (a heading lost, not an offset), and only while quiet. */
+    dcm_real common_startup = startup_factor(state);
     dcm_real heading_startup = startup_factor_at(state, state->heading_startup_elapsed_s);
-    startup = heading_startup > startup ? heading_startup : startup;
+    dcm_real startup = heading_startup > common_startup ? heading_startup : common_startup;
     state->heading_startup_elapsed_s += dt;
     dcm_real step = s->heading_kp_per_s * startup * trust * dt;
-    dcm_real startup_ki = state->accel_quiet ? startup : DCM_REAL(1); /* quiet only */
+    dcm_real startup_ki = state->accel_quiet ? common_startup : DCM_REAL(1);
     if (step > DCM_REAL(1)) {
         step = DCM_REAL(1); /* never rotate past the reference in one update */
     }

@@ -230,3 +230,26 @@ def test_streaming_gps_and_baro_match_replay():
     np.testing.assert_allclose(stream.vel_ned_m_s, est.vel_ned_m_s[-1], atol=1e-9)
     assert stream.accel_offset_m_s2.shape == (3,) and stream.mag_offset_uT.shape == (3,)
     assert stream.diagnostics["gps_updates"] == est.meta["diagnostics"]["gps_updates"]
+
+
+def test_heading_thrown_off_in_gps_aided_flight_is_found_again():
+    """A 40 deg heading jump (a clipped yaw gyro) in straight GPS-aided flight: GPS sees no
+    heading there, the magnetometer disagrees beyond heading_reject_angle_rad, so it is
+    rejected, then followed again after recovery_time_s, since GPS keeps tilt trusted (the
+    gravity reference's own trust is low while GPS tilt is active)."""
+    t, R, gyro, f, mag, pos, vel = _straight(100.0)
+    jump = (t >= 40.0) & (t < 40.0 + np.radians(40.0) / 2.0)
+    gyro = gyro.copy()
+    gyro[jump, 2] += 2.0  # rad/s for 0.35 s: 40 deg of yaw the vehicle did not make
+    gps_t, gps_p, gps_v = _gps(t, pos, vel)
+    est = estimator.replay(t, gyro, f, mag_t_s=t, mag_uT=mag, gps_t_s=gps_t, gps_pos_ned_m=gps_p,
+                           gps_vel_ned_m_s=gps_v, config=_config())
+    err_deg = np.degrees(np.abs(heading_error_rad(est.R_body_to_ned, R)))
+    assert err_deg[(t > 41.0) & (t < 45.0)].min() > 30.0  # really thrown off, and rejected
+    assert est.meta["diagnostics"]["heading_rejections"] > 0
+    # recovery_time_s (10 s) of disagreement, then start-up gains on heading (kp x 10:
+    # 2/s, the 39 deg gone within seconds); what the large error left in the offset and the
+    # whole-vector comparison's pull on tilt (gps_mag_vector_ratio) settle with the steady
+    # loops (measured 2.3 deg at 70 s, 0.8 at 100 s): within 3 deg from half a minute on.
+    # Unrecovered, it would stay at 39 deg.
+    assert err_deg[t > 70.0].max() < 3.0
