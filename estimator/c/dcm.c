@@ -878,8 +878,13 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
     dcm_real noise_k = dev2 > state->accel_noise_lp_m2_s4 ? k : DCM_REAL(0.2) * k;
     state->accel_noise_lp_m2_s4 += noise_k * (dev2 - state->accel_noise_lp_m2_s4);
     dcm_real noise2 = state->accel_noise_lp_m2_s4;
-    bool quiet = noise2 <= s->rest_accel_m_s2 * s->rest_accel_m_s2;
     bool still = spin2 <= s->rest_rate_rad_s * s->rest_rate_rad_s && dev2 <= s->rest_accel_m_s2 * s->rest_accel_m_s2;
+    /* Quiet: at rest for a filter time (counted across start-ups) with a quiet accelerometer.
+     * Only then may start-up raise the integral gains: in motion (a flight started in the
+     * air, where a boot calibration already found the offset) the references carry
+     * accelerations and tilt errors a raised integrator would learn as offset. */
+    state->still_s = still ? state->still_s + dt : DCM_REAL(0);
+    bool quiet = noise2 <= s->rest_accel_m_s2 * s->rest_accel_m_s2 && state->still_s >= s->motion_filter_time_s;
     if (d->in_startup && !still && state->rest_s >= s->rest_time_s) {
         /* Motion begins after a long enough rest in start-up: tilt and offset were found at
          * rest, and raised gains would now follow (and never reject) the accelerations of a

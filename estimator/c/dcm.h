@@ -268,7 +268,8 @@ typedef struct {
     dcm_real inv_motion_time;         /* 1 / motion_filter_time_s */
     dcm_real spin_integral_limit2, rejection_spin_limit2, turn_trust_rate2; /* squared settings */
     dcm_real spin2_rad2_s2;           /* |gyro - bias|^2 of the last IMU sample */
-    bool accel_quiet;                 /* accelerometer noise below rest_accel_m_s2 */
+    bool accel_quiet;                 /* at rest and accelerometer noise below rest_accel_m_s2 */
+    dcm_real still_s;                 /* how long the rest test has held, across start-ups */
     dcm_real turn_rate_lp_rad_s[3];   /* sustained bias-corrected rate, earth axes */
     dcm_real accel_norm_lp_m_s2;      /* low-passed |a| (after any aiding) */
     dcm_real accel_norm_ref_m_s2;     /* |a| learnt in quiet motion (g plus offset effects) */

@@ -55,12 +55,12 @@ def test_heading_converges_from_90_deg(precision):
         est.update_mag(k / 100.0, mag)
         headings.append(np.rad2deg(heading_error_rad(est.R_body_to_ned, R_true)))
     # The integrator, fed by the large early error, carries heading about 10 deg past zero;
-    # it then settles with the loop's slowest pole (7.2 s). The correction itself turns the
-    # body faster than rest_rate_rad_s, so start-up's raised integral gain (only at rest) is
-    # not used: under 3 deg by 30 s, under 0.1 deg by the end.
+    # it then settles with the loop's slowest pole (7.2 s), and start-up's raised integral
+    # gain joins after the first second at rest: under 3 deg by 30 s, and 0.13 deg by the
+    # end (0.2 allows the single-precision build's rounding).
     assert abs(headings[100 * 30]) < 3.0
-    assert abs(headings[-1]) < 0.1
-    assert angle_error_rad(est.R_body_to_ned, R_true) < np.deg2rad(0.1)
+    assert abs(headings[-1]) < 0.2
+    assert angle_error_rad(est.R_body_to_ned, R_true) < np.deg2rad(0.2)  # all of it heading
 
 
 def test_streaming_refuses_malformed_vectors():
