@@ -22,7 +22,8 @@ STATISTICS = ("rms", "p95", "max")
 ATTITUDE_SCORES = tuple(f"{part}_{stat}_deg" for part in ATTITUDE_PARTS for stat in STATISTICS)
 CONVERGED_DEG = 5.0  # total error below which an estimate counts as converged
 NAVIGATION_SCORES = ("pos_horizontal_rms_m", "pos_vertical_rms_m", "vel_horizontal_rms_m_s", "vel_vertical_rms_m_s")
-SCORE_NAMES = ATTITUDE_SCORES + ("convergence_time_s", "gyro_bias_error_end_deg_s") + NAVIGATION_SCORES
+OFFSET_SCORES = ("accel_offset_error_end_m_s2", "accel_offset_error_end_ratio", "mag_offset_error_end_ratio")
+SCORE_NAMES = ATTITUDE_SCORES + ("convergence_time_s", "gyro_bias_error_end_deg_s") + NAVIGATION_SCORES + OFFSET_SCORES
 PHASE_SCORES = ATTITUDE_SCORES  # what is scored per phase: "phases.<name>.<score>"
 
 
@@ -117,9 +118,42 @@ def _navigation_errors(truth: Truth, estimate: Estimate, from_s: float = -np.inf
     return out
 
 
+def _tail_mean(x: np.ndarray) -> np.ndarray:
+    """Mean over the last tenth of the rows: what an estimate ended with."""
+    return x[len(x) - max(len(x) // 10, 1):].mean(axis=0)
+
+
+def _offset_errors(measurements: Measurements, estimate: Estimate) -> dict[str, float]:
+    """The accelerometer offset and the hard-iron offset the estimator ended with against
+    the injected ones (where both are known): the error's magnitude, and as a ratio of the
+    injected offset (accelerometer) or of the Earth's field (hard iron)."""
+    out: dict[str, float] = {}
+    injected = measurements.injected_accel_bias_m_s2
+    est = estimate.accel_offset_m_s2
+    if est is not None and len(est) == len(injected) and np.all(np.isfinite(injected)):
+        true = _tail_mean(injected)
+        err = float(np.linalg.norm(_tail_mean(est) - true))
+        out["accel_offset_error_end_m_s2"] = err
+        if np.linalg.norm(true) > 0.01:  # below 1 mg a ratio says nothing
+            out["accel_offset_error_end_ratio"] = err / float(np.linalg.norm(true))
+    learnt = estimate.meta.get("mag_offset_uT")
+    injected = measurements.injected_mag_offset_uT
+    field = measurements.meta.get("earth_field_ned_uT")
+    if learnt is not None and len(injected) and np.all(np.isfinite(injected)) and field is not None:
+        # the online offset o acts on readings the configured calibration already corrected,
+        # S (m - h): in the sensor's own axes it stands for the centre h + S^-1 o
+        config = estimate.meta.get("config", {})
+        h = np.asarray(config.get("mag_hard_iron_uT", np.zeros(3)), dtype=np.float64)
+        S = np.reshape(np.asarray(config.get("mag_soft_iron_matrix", np.eye(3)), dtype=np.float64), (3, 3))
+        centre = h + np.linalg.solve(S, np.asarray(learnt, dtype=np.float64))
+        out["mag_offset_error_end_ratio"] = float(np.linalg.norm(centre - _tail_mean(injected)) / np.linalg.norm(field))
+    return out
+
+
 def score(truth: Truth, measurements: Measurements, estimate: Estimate, errors: AttitudeErrors | None = None) -> Scores:
-    """The whole run's scores, each named phase's, convergence, the gyro bias the estimator
-    learnt against the one injected, and the estimator's own diagnostic counters."""
+    """The whole run's scores, each named phase's, convergence, the gyro bias, accelerometer
+    offset and hard iron the estimator learnt against the injected ones, and the estimator's
+    own diagnostic counters."""
     errors = errors or errors_of(truth, estimate)
     values = _attitude_stats(errors)
     values["convergence_time_s"] = convergence_time_s(errors)
@@ -132,9 +166,9 @@ def score(truth: Truth, measurements: Measurements, estimate: Estimate, errors: 
     injected_known = bool(np.all(np.isfinite(measurements.injected_gyro_bias_rad_s)))  # unknown in recordings
     if estimate.gyro_bias_rad_s is not None and len(estimate) == len(measurements.imu_t_s) and injected_known:
         # the offset the estimator ended with, over the last tenth of the run
-        tail = slice(len(estimate) - max(len(estimate) // 10, 1), None)
-        diff = estimate.gyro_bias_rad_s[tail] - measurements.injected_gyro_bias_rad_s[tail]
-        values["gyro_bias_error_end_deg_s"] = float(np.degrees(np.linalg.norm(diff.mean(axis=0))))
+        diff = _tail_mean(estimate.gyro_bias_rad_s - measurements.injected_gyro_bias_rad_s)
+        values["gyro_bias_error_end_deg_s"] = float(np.degrees(np.linalg.norm(diff)))
+    values |= _offset_errors(measurements, estimate)
     first_fix_s = measurements.gps_available_t_s[0] if len(measurements.gps_available_t_s) else np.inf
     values |= _navigation_errors(truth, estimate, first_fix_s)
     for name, count in estimate.meta.get("diagnostics", {}).items():

@@ -306,12 +306,14 @@ class Measurements(_Contract):
 class Estimate(_Contract):
     """What the estimator believed, one row per IMU sample it processed.
 
-    Optional per-sample diagnostics of estimators that report them: the weight given to
-    gravity (``accel_trust``, 0..1) and to the magnetometer (``heading_trust``), the angle
-    between measured and estimated down (``gravity_error_rad``) and the signed heading error
-    (``heading_error_rad``).
+    Optional: velocity, position and the learnt accelerometer offset (body axes, m/s^2) of
+    estimators that give them; per-sample diagnostics of estimators that report them: the
+    weight given to gravity (``accel_trust``, 0..1) and to the magnetometer
+    (``heading_trust``), the angle between measured and estimated down
+    (``gravity_error_rad``) and the signed heading error (``heading_error_rad``).
     meta: estimator name, config, precision, and diagnostics counters (rejected samples,
-    renormalisation fallbacks, rebuilds).
+    renormalisation fallbacks, rebuilds); ``mag_offset_uT``, the hard-iron offset learnt
+    online by the end (body axes), where the estimator learns one.
     """
 
     kind: ClassVar[str] = "estimate"
@@ -322,9 +324,11 @@ class Estimate(_Contract):
         "gyro_bias_rad_s": (3,),
         "vel_ned_m_s": (3,),
         "pos_ned_m": (3,),
+        "accel_offset_m_s2": (3,),
     }
     optional: ClassVar[frozenset[str]] = frozenset(
-        {"gyro_bias_rad_s", "vel_ned_m_s", "pos_ned_m", "accel_trust", "gravity_error_rad", "heading_trust", "heading_error_rad"}
+        {"gyro_bias_rad_s", "vel_ned_m_s", "pos_ned_m", "accel_offset_m_s2", "accel_trust", "gravity_error_rad",
+         "heading_trust", "heading_error_rad"}
     )
 
     t_s: np.ndarray
@@ -334,6 +338,7 @@ class Estimate(_Contract):
     gyro_bias_rad_s: np.ndarray | None = None
     vel_ned_m_s: np.ndarray | None = None
     pos_ned_m: np.ndarray | None = None
+    accel_offset_m_s2: np.ndarray | None = None
     accel_trust: np.ndarray | None = None
     gravity_error_rad: np.ndarray | None = None
     heading_trust: np.ndarray | None = None

@@ -138,11 +138,13 @@ def replay(
     out_trace = np.empty((n, len(_ALL_TRACE_NAMES))) if _trace else None
     out_vel = np.empty((n, 3)) if aided else None
     out_pos = np.empty((n, 3)) if aided else None
+    out_accel_offset = np.empty((n, 3)) if aided else None
     diagnostics = core.replay(
         config.as_dict(), imu_t, gyro, accel, mag_t, mag, out_R, out_q, out_euler, out_bias, out_trace,
-        gps_t, gps_pos, gps_vel, baro_t, baro_p, out_vel, out_pos,
+        gps_t, gps_pos, gps_vel, baro_t, baro_p, out_vel, out_pos, out_accel_offset,
     )
     counters = {k: v for k, v in diagnostics.items() if isinstance(v, int) and not isinstance(v, bool)}
+    mag_offset = list(diagnostics["mag_offset_uT"]) if mag is not None else None
     estimate = Estimate(
         t_s=imu_t.copy(),
         R_body_to_ned=out_R,
@@ -151,7 +153,9 @@ def replay(
         gyro_bias_rad_s=out_bias,
         vel_ned_m_s=out_vel,
         pos_ned_m=out_pos,
-        meta={"estimator": "dcm", "precision": precision, "config": config.as_dict(), "diagnostics": counters},
+        accel_offset_m_s2=out_accel_offset,
+        meta={"estimator": "dcm", "precision": precision, "config": config.as_dict(), "diagnostics": counters,
+              "mag_offset_uT": mag_offset},
     )
     if _trace:
         return estimate, {name: out_trace[:, i] for i, name in enumerate(_ALL_TRACE_NAMES)}

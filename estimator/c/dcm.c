@@ -251,9 +251,8 @@ static void integrate_bias(dcm_state *state, const dcm_real error_rad[3], dcm_re
 }
 
 /* Trust in the accelerometer as a gravity sensor, from how far |f| is from 1 g. */
-static dcm_real accel_trust(const dcm_settings *s, dcm_real accel_norm_m_s2)
+static dcm_real accel_trust_dev(const dcm_settings *s, dcm_real deviation)
 {
-    dcm_real deviation = dcm_fabs(accel_norm_m_s2 - s->gravity_m_s2);
     if (deviation <= s->accel_trust_full_m_s2) {
         return DCM_REAL(1);
     }
@@ -261,6 +260,11 @@ static dcm_real accel_trust(const dcm_settings *s, dcm_real accel_norm_m_s2)
         return DCM_REAL(0);
     }
     return (s->accel_trust_zero_m_s2 - deviation) / (s->accel_trust_zero_m_s2 - s->accel_trust_full_m_s2);
+}
+
+static dcm_real accel_trust(const dcm_settings *s, dcm_real accel_norm_m_s2)
+{
+    return accel_trust_dev(s, dcm_fabs(accel_norm_m_s2 - s->gravity_m_s2));
 }
 
 /* Start-up factor on the proportional gains: startup_gain_ratio at the start, relaxing
@@ -513,13 +517,20 @@ static void reset_navigation(dcm_state *state, double t_meas, const dcm_real dv[
     }
 }
 
-/* Add an earth-frame offset correction (m/s^2) to the body-frame accelerometer offset. */
+/* Add an earth-frame offset correction (m/s^2) to the body-frame accelerometer offset, in
+ * steady flight only: |a| near its quiet value and no sustained turn (the weights of the
+ * plain gravity reference). In a turn the velocity innovation is mostly the attitude's error
+ * (a heading error of 3 deg turns a 45 deg bank's centripetal 9.8 m/s^2 by 0.5 m/s^2), which
+ * must not be learnt as an offset of the sensor. */
 static void adjust_accel_offset(dcm_state *state, const dcm_real delta_earth[3])
 {
-    dcm_real limit = state->settings.accel_offset_limit_m_s2;
+    const dcm_settings *s = &state->settings;
+    dcm_real steady = accel_trust_dev(s, dcm_fabs(state->accel_norm_lp_m_s2 - state->accel_norm_ref_m_s2)) /
+                      (DCM_REAL(1) + dcm_dot3(state->turn_rate_lp_rad_s, state->turn_rate_lp_rad_s) / state->turn_trust_rate2);
+    dcm_real limit = s->accel_offset_limit_m_s2;
     for (int j = 0; j < 3; j++) {
-        dcm_real b = state->accel_offset_m_s2[j] + state->R[0][j] * delta_earth[0] + state->R[1][j] * delta_earth[1] +
-                     state->R[2][j] * delta_earth[2];
+        dcm_real b = state->accel_offset_m_s2[j] + steady * (state->R[0][j] * delta_earth[0] + state->R[1][j] * delta_earth[1] +
+                                                             state->R[2][j] * delta_earth[2]);
         state->accel_offset_m_s2[j] = b > limit ? limit : b < -limit ? -limit : b;
     }
 }

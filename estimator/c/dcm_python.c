@@ -460,21 +460,22 @@ static PyObject *replay(PyObject *Py_UNUSED(module), PyObject *args, PyObject *k
 {
     static char *kwlist[] = {"settings", "imu_t_s", "gyro_rad_s", "accel_m_s2", "mag_t_s", "mag_uT", "out_R",
                              "out_q", "out_euler", "out_bias", "out_trace", "gps_t_s", "gps_pos_ned_m",
-                             "gps_vel_ned_m_s", "baro_t_s", "baro_pressure_pa", "out_vel", "out_pos", NULL};
+                             "gps_vel_ned_m_s", "baro_t_s", "baro_pressure_pa", "out_vel", "out_pos", "out_accel_offset", NULL};
     PyObject *settings_obj, *imu_t_obj, *gyro_obj, *accel_obj, *mag_t_obj, *mag_obj;
     PyObject *out_R_obj, *out_q_obj, *out_euler_obj, *out_bias_obj, *out_trace_obj = Py_None;
     PyObject *gps_t_obj = Py_None, *gps_pos_obj = Py_None, *gps_vel_obj = Py_None, *baro_t_obj = Py_None;
-    PyObject *baro_p_obj = Py_None, *out_vel_obj = Py_None, *out_pos_obj = Py_None;
-    if (!PyArg_ParseTupleAndKeywords(args, kwargs, "OOOOOOOOOO|OOOOOOOO", kwlist, &settings_obj, &imu_t_obj, &gyro_obj,
+    PyObject *baro_p_obj = Py_None, *out_vel_obj = Py_None, *out_pos_obj = Py_None, *out_offset_obj = Py_None;
+    if (!PyArg_ParseTupleAndKeywords(args, kwargs, "OOOOOOOOOO|OOOOOOOOO", kwlist, &settings_obj, &imu_t_obj, &gyro_obj,
                                      &accel_obj, &mag_t_obj, &mag_obj, &out_R_obj, &out_q_obj, &out_euler_obj,
                                      &out_bias_obj, &out_trace_obj, &gps_t_obj, &gps_pos_obj, &gps_vel_obj,
-                                     &baro_t_obj, &baro_p_obj, &out_vel_obj, &out_pos_obj)) {
+                                     &baro_t_obj, &baro_p_obj, &out_vel_obj, &out_pos_obj, &out_offset_obj)) {
         return NULL;
     }
     if ((gps_t_obj == Py_None) != (gps_pos_obj == Py_None) || (gps_t_obj == Py_None) != (gps_vel_obj == Py_None) ||
-        (baro_t_obj == Py_None) != (baro_p_obj == Py_None) || (out_vel_obj == Py_None) != (out_pos_obj == Py_None)) {
+        (baro_t_obj == Py_None) != (baro_p_obj == Py_None) || (out_vel_obj == Py_None) != (out_pos_obj == Py_None) ||
+        (out_vel_obj == Py_None) != (out_offset_obj == Py_None)) {
         PyErr_SetString(PyExc_ValueError, "gps_t_s, gps_pos_ned_m and gps_vel_ned_m_s come together, as do "
-                                          "baro_t_s and baro_pressure_pa, and out_vel and out_pos");
+                                          "baro_t_s and baro_pressure_pa, and out_vel, out_pos and out_accel_offset");
         return NULL;
     }
     dcm_settings settings;
@@ -515,7 +516,7 @@ static PyObject *replay(PyObject *Py_UNUSED(module), PyObject *args, PyObject *k
     }
     Py_ssize_t n_gps = 0, n_baro = 0;
     const double *gps_t = NULL, *gps_pos = NULL, *gps_vel = NULL, *baro_t = NULL, *baro_p = NULL;
-    double *out_vel = NULL, *out_pos = NULL;
+    double *out_vel = NULL, *out_pos = NULL, *out_offset = NULL;
     if (ok && gps_t_obj != Py_None) {
         n_gps = -1;
         gps_t = get_doubles(&b, gps_t_obj, "gps_t_s", &n_gps, 0);
@@ -533,7 +534,8 @@ static PyObject *replay(PyObject *Py_UNUSED(module), PyObject *args, PyObject *k
     if (ok && out_vel_obj != Py_None) {
         out_vel = get_doubles(&b, out_vel_obj, "out_vel", &n3, 1);
         out_pos = out_vel ? get_doubles(&b, out_pos_obj, "out_pos", &n3, 1) : NULL;
-        ok = out_pos != NULL;
+        out_offset = out_pos ? get_doubles(&b, out_offset_obj, "out_accel_offset", &n3, 1) : NULL;
+        ok = out_offset != NULL;
     }
     if (!ok) {
         release_all(&b);
@@ -587,12 +589,13 @@ static PyObject *replay(PyObject *Py_UNUSED(module), PyObject *args, PyObject *k
         }
         if (out_vel) {
 #ifdef DCM_SINGLE_PRECISION
-            dcm_real nv[3], np[3];
-            dcm_get_navigation(&state, nv, np, NULL);
+            dcm_real nv[3], np[3], no[3];
+            dcm_get_navigation(&state, nv, np, no);
             to_double(nv, &out_vel[3 * i], 3);
             to_double(np, &out_pos[3 * i], 3);
+            to_double(no, &out_offset[3 * i], 3);
 #else
-            dcm_get_navigation(&state, &out_vel[3 * i], &out_pos[3 * i], NULL);
+            dcm_get_navigation(&state, &out_vel[3 * i], &out_pos[3 * i], &out_offset[3 * i]);
 #endif
         }
 #ifdef DCM_SINGLE_PRECISION
@@ -622,7 +625,14 @@ static PyObject *replay(PyObject *Py_UNUSED(module), PyObject *args, PyObject *k
     Py_END_ALLOW_THREADS
     release_all(&b);
     dcm_diagnostics d = dcm_get_diagnostics(&state);
-    return diagnostics_to_dict(&d);
+    PyObject *dict = diagnostics_to_dict(&d);
+    /* the hard-iron offset learnt online by the end, for scoring against the injected one */
+    dcm_real offset[3];
+    dcm_get_mag_offset(&state, offset);
+    if (dict && put(dict, "mag_offset_uT", real_tuple(offset, 3)) < 0) {
+        Py_CLEAR(dict);
+    }
+    return dict;
 }
 
 static PyObject *default_settings(PyObject *Py_UNUSED(module), PyObject *Py_UNUSED(ignored))

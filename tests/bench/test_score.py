@@ -82,3 +82,35 @@ def test_navigation_errors_start_at_the_first_fix():
     est = Estimate(t_s=t, R_body_to_ned=eye, q_wxyz=np.tile([1.0, 0, 0, 0], (n, 1)), euler_rpy_rad=z3, pos_ned_m=pos)
     assert _navigation_errors(truth, est, from_s=1.0)["pos_horizontal_rms_m"] == pytest.approx(0.0)
     assert _navigation_errors(truth, est)["pos_horizontal_rms_m"] > 10.0
+
+
+def test_learnt_offsets_are_scored_against_the_injected_ones():
+    """The accelerometer offset and the online hard iron an estimator ended with, against the
+    injected ones: exact gives 0; 0.1 m/s^2 off on x gives 0.1 m/s^2; a hard-iron estimate
+    learnt behind a loaded calibration is compared in the sensor's own axes."""
+    import sensors
+    from bench.score import _offset_errors
+    from contracts import Estimate
+    from sensors.selftest import static_truth
+
+    meas = sensors.simulate(static_truth(20.0, 200.0), "consumer", 3)
+    n = len(meas.imu_t_s)
+    injected_accel = meas.injected_accel_bias_m_s2
+    injected_mag = meas.injected_mag_offset_uT[len(meas.injected_mag_offset_uT) * 9 // 10:].mean(axis=0)
+    S = np.array([[1.1, 0.02, 0.0], [0.02, 0.95, 0.0], [0.0, 0.0, 1.0]])
+    h = np.array([5.0, -3.0, 1.0])
+    online = S @ (injected_mag - h)  # what a perfect learner holds behind that calibration
+    field_uT = np.linalg.norm(meas.meta["earth_field_ned_uT"])
+
+    def estimate(accel_offset, mag_offset):
+        return Estimate(t_s=meas.imu_t_s, R_body_to_ned=np.tile(np.eye(3), (n, 1, 1)), q_wxyz=np.tile([1.0, 0, 0, 0], (n, 1)),
+                        euler_rpy_rad=np.zeros((n, 3)), accel_offset_m_s2=accel_offset,
+                        meta={"mag_offset_uT": list(mag_offset),
+                              "config": {"mag_hard_iron_uT": list(h), "mag_soft_iron_matrix": list(S.ravel())}})
+
+    exact = _offset_errors(meas, estimate(injected_accel, online))
+    assert exact["accel_offset_error_end_m_s2"] < 1e-12 and exact["mag_offset_error_end_ratio"] < 1e-12
+    off = _offset_errors(meas, estimate(injected_accel + [0.1, 0.0, 0.0], online + S @ [field_uT * 0.05, 0.0, 0.0]))
+    assert off["accel_offset_error_end_m_s2"] == pytest.approx(0.1)
+    assert off["accel_offset_error_end_ratio"] == pytest.approx(0.1 / np.linalg.norm(injected_accel[-1]), rel=0.05)
+    assert off["mag_offset_error_end_ratio"] == pytest.approx(0.05)
