@@ -130,7 +130,7 @@ def _offset_errors(measurements: Measurements, estimate: Estimate) -> dict[str, 
     out: dict[str, float] = {}
     injected = measurements.injected_accel_bias_m_s2
     est = estimate.accel_offset_m_s2
-    if est is not None and len(est) == len(injected) and np.all(np.isfinite(injected)):
+    if est is not None and injected is not None and len(est) == len(injected) and np.all(np.isfinite(injected)):
         true = _tail_mean(injected)
         err = float(np.linalg.norm(_tail_mean(est) - true))
         out["accel_offset_error_end_m_s2"] = err
@@ -139,7 +139,8 @@ def _offset_errors(measurements: Measurements, estimate: Estimate) -> dict[str, 
     learnt = estimate.meta.get("mag_offset_uT")
     injected = measurements.injected_mag_offset_uT
     field = measurements.meta.get("earth_field_ned_uT")
-    if learnt is not None and len(injected) and np.all(np.isfinite(injected)) and field is not None:
+    known = injected is not None and len(injected) and np.all(np.isfinite(injected))  # not in recordings
+    if learnt is not None and known and field is not None:
         # the online offset o acts on readings the configured calibration already corrected,
         # S (m - h): in the sensor's own axes it stands for the centre h + S^-1 o
         config = estimate.meta.get("config", {})
