@@ -24,6 +24,10 @@ def run_summary(name: str, description: str, provenance: str, runs: list[tuple[s
         extras = [f"converged after {v['convergence_time_s']:.1f} s"]
         if "gyro_bias_error_end_deg_s" in v:
             extras.append(f"gyro bias error at the end {v['gyro_bias_error_end_deg_s']:.4f} deg/s")
+        if "accel_offset_error_end_m_s2" in v:
+            extras.append(f"accelerometer offset error {v['accel_offset_error_end_m_s2']:.3f} m/s^2")
+        if "mag_offset_error_end_ratio" in v:
+            extras.append(f"hard-iron error {100 * v['mag_offset_error_end_ratio']:.1f} % of the field")
         lines.append(f"  {'':<{width}}  " + "; ".join(extras))
     return "\n".join(lines)
 
