@@ -17,7 +17,7 @@ from reports.summary import compare_table, gate_markdown, run_summary, suite_mar
 
 from .baseline import DEFAULT_ALPHA, BaselineError, collect_results, compare_to_baseline, load_baseline, save_baseline
 from .cache import Cache
-from .sweep import SweepError, format_report, grid_specs, parse_sweep
+from .sweep import SweepError, format_report, make_grid, parse_sweep
 from .sweep import plot as plot_sweep
 from .sweep import report as sweep_report
 from .estimators import EstimatorError, description, names, resolve
@@ -31,6 +31,7 @@ from .sensors_cli import register as register_sensors
 from .view_cli import register as register_view
 from .view_cli import write_results_report
 from .scenario import ScenarioError, load_scenario, parse_scenario, shipped_scenarios_dir
+from .sensor_variants import variant_name
 
 EXIT_OK, EXIT_GATE_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -135,31 +136,30 @@ def _cmd_suite(args) -> int:
     paths = args.scenarios or sorted(shipped_scenarios_dir().glob("*.toml"))
     scenarios = {str(p): load_scenario(p)[0] for p in paths}  # refuse bad files before flying
     estimators = tuple(args.estimator or ["dcm"])
-    grid = []
-    if args.sweep:
-        if len(estimators) != 1 or not estimators[0].startswith("dcm") or ":" in estimators[0]:
-            raise SweepError("--sweep varies one DCM estimator: give at most one --estimator, dcm or a dcm variant")
-        grid = grid_specs(estimators[0], [parse_sweep(s) for s in args.sweep])
-        estimators = tuple(spec for _, spec in grid)
+    grid = make_grid([parse_sweep(s) for s in args.sweep], estimators, scenarios.values()) if args.sweep else None
+    estimators = grid.specs if grid else estimators
+    sensor_points = grid.sensors if grid else [()]
     for spec in estimators:
         resolve(spec)
-    tasks, already = plan(paths, args.seeds, estimators, args.out, args.first_seed, record=not args.no_recordings)
-    print(f"suite: {len(scenarios)} scenarios x {args.seeds} seeds x {len(estimators)} estimators; "
-          f"{len(tasks)} runs to do, {already} finished before", file=sys.stderr)
+    tasks, already = plan(paths, args.seeds, estimators, args.out, args.first_seed, record=not args.no_recordings,
+                          sensor_points=sensor_points)
+    print(f"suite: {len(scenarios)} scenarios x {len(sensor_points)} sensor settings x {args.seeds} seeds x "
+          f"{len(estimators)} estimators; {len(tasks)} runs to do, {already} finished before", file=sys.stderr)
     cache_dir = args.cache_dir or Cache().root
     run_suite(tasks, args.out, cache_dir, workers=args.workers, dask_address=args.dask, already=already)
-    code = _report_results(args.out, scenarios, args.junit)
+    code = _report_results(args.out, scenarios, args.junit, sensor_points)
     if grid:
-        rep = sweep_report(args.out, grid, args.metric)
+        rep = sweep_report(args.out, grid, [s.meta.name for s in scenarios.values()], args.metric)
         print(format_report(rep))
         for png in plot_sweep(rep, args.out):
             print(f"plot: {png}")
     return code
 
 
-def _report_results(out: Path, scenarios: dict, junit: Path | None) -> int:
-    """Summary and gates over everything in the results folder that the suite's scenarios own."""
-    by_name = {s.meta.name: (path, s) for path, s in scenarios.items()}
+def _report_results(out: Path, scenarios: dict, junit: Path | None, sensor_points=((),)) -> int:
+    """Summary and gates over everything in the results folder that the suite's scenarios own
+    (a sensor sweep's variants are judged by their scenario's gates)."""
+    by_name = {variant_name(s.meta.name, p): (path, s) for path, s in scenarios.items() for p in sensor_points}
     rows, cases, failed = [], [], 0
     for (name, label), by_seed in sorted(collect_results(out).items()):
         if name not in by_name:
@@ -306,8 +306,9 @@ def _parser() -> argparse.ArgumentParser:
     suite.add_argument("--junit", type=Path, metavar="FILE", help="write the gates as JUnit XML")
     suite.add_argument("--no-recordings", action="store_true", help="scores only, no .rrd files (CI gates, large sweeps)")
     suite.add_argument("--sweep", action="append", metavar="NAME=START:STOP:N",
-                       help="vary a DcmConfig field over a grid (repeatable: a full grid); log:START:STOP:N spaces it logarithmically")
-    suite.add_argument("--metric", default="total_rms_deg", help="score the sweep minimises (default total_rms_deg)")
+                       help="vary a DcmConfig field or a sensor figure (sensors.gyro.noise_density_rad_s_rt_hz) over a grid "
+                            "(repeatable: a full grid); log:START:STOP:N spaces it logarithmically")
+    suite.add_argument("--metric", default="total_rms_deg", help="score the sweep reports and minimises (default total_rms_deg)")
     suite.set_defaults(func=_cmd_suite)
     att = sub.add_parser("attribute", help="how much each sensor error source adds to each score")
     att.add_argument("scenario", type=Path, metavar="SCENARIO.toml")

@@ -116,11 +116,16 @@ def run_scenario(
     estimators: tuple[str, ...] = ("dcm",),
     seed: int | None = None,
     record: bool = True,
+    scenario: Scenario | None = None,
 ) -> RunResult:
-    """Fly (or fetch) Truth, simulate (or fetch) Measurements, run and score each estimator."""
+    """Fly (or fetch) Truth, simulate (or fetch) Measurements, run and score each estimator.
+
+    ``scenario`` runs that (a sensor sweep's variant of the file's) instead of the file's own;
+    files it names are still found beside ``path``.
+    """
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    scenario = _paths_beside(load_scenario(path)[0], path)
+    scenario = _paths_beside(scenario or load_scenario(path)[0], path)
     if seed is not None:
         scenario = with_seed(scenario, seed)
     resolved = [resolve(spec) for spec in estimators]  # unknown names fail before flying

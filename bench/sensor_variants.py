@@ -64,10 +64,12 @@ def with_figure(settings: SensorSettings, name: str, value: float) -> SensorSett
     return dataclasses.replace(settings, **{field: value})
 
 
+def point_label(point: Point) -> str:
+    return ",".join(f"{name}={value:.6g}" for name, value in point)
+
+
 def variant_name(scenario_name: str, point: Point) -> str:
-    if not point:
-        return scenario_name
-    return scenario_name + "@" + ",".join(f"{name}={value:.6g}" for name, value in point)
+    return f"{scenario_name}@{point_label(point)}" if point else scenario_name
 
 
 def variant(scenario: Scenario, point: Point) -> Scenario:

@@ -1,10 +1,12 @@
 """Suites: scenario x seed x estimator, run on a local process pool or a Dask cluster.
 
-A suite runs in two waves. First every distinct flight is flown once (a flight that does not
-depend on the seed serves every seed and estimator) and cached; then every (scenario, seed)
-runs all its estimators on that Truth. Each run writes its recording and then its
-``scores.json`` atomically, so a ``scores.json`` on disk means a finished run: re-running
-the same suite skips those, and an interrupt leaves nothing half-written.
+Every distinct flight is flown once (a flight that does not depend on the seed serves every
+seed, estimator and sensor variant) and cached; as soon as it is, every (scenario, sensor
+variant, seed) that uses it runs all its estimators on that Truth. Flights are queued first,
+longest first, and runs join the queue as their flight lands, so no worker idles while the
+last flights fly. Each run writes its recording and then its ``scores.json`` atomically, so a
+``scores.json`` on disk means a finished run: re-running the same suite skips those, and an
+interrupt leaves nothing half-written.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from pathlib import Path
 from .cache import Cache
 from .pipeline import get_truth, run_dir, run_scenario, truth_key, with_seed
 from .scenario import load_scenario
+from .sensor_variants import Point, variant, variant_name
 
 
 @dataclasses.dataclass(frozen=True)
@@ -27,6 +30,7 @@ class Task:
     seed: int
     estimators: tuple[str, ...]
     record: bool = True  # write each run's Rerun recording (tens of MB for a long flight)
+    sensor_point: Point = ()  # sensor figures a sweep changes; () = the scenario's own sensors
 
 
 @dataclasses.dataclass(frozen=True)
@@ -37,18 +41,22 @@ class TaskResult:
 
 
 def plan(paths: Iterable[Path], seeds: int, estimators: tuple[str, ...], out_root: Path,
-         first_seed: int | None = None, record: bool = True) -> tuple[list[Task], int]:
-    """Tasks still to run and how many (scenario, seed) runs are already finished."""
+         first_seed: int | None = None, record: bool = True,
+         sensor_points: Iterable[Point] = ((),)) -> tuple[list[Task], int]:
+    """Tasks still to run and how many (scenario, sensor point, seed) runs are already finished."""
     tasks, done = [], 0
+    points = list(sensor_points)
     for path in paths:
         scenario, _ = load_scenario(path)
         start = scenario.meta.seed if first_seed is None else first_seed
-        for seed in range(start, start + seeds):
-            todo = tuple(e for e in estimators if not (run_dir(out_root, scenario.meta.name, e, seed) / "scores.json").exists())
-            if todo:
-                tasks.append(Task(str(path), seed, todo, record))
-            else:
-                done += 1
+        for point in points:
+            name = variant_name(scenario.meta.name, point)
+            for seed in range(start, start + seeds):
+                todo = tuple(e for e in estimators if not (run_dir(out_root, name, e, seed) / "scores.json").exists())
+                if todo:
+                    tasks.append(Task(str(path), seed, todo, record, point))
+                else:
+                    done += 1
     return tasks, done
 
 
@@ -61,8 +69,9 @@ def fly_once(scenario_path: str, seed: int, cache_dir: str) -> str:
 
 def run_task(task: Task, out_root: str, cache_dir: str) -> TaskResult:
     t0 = time.perf_counter()
+    scenario = variant(load_scenario(task.scenario_path)[0], task.sensor_point) if task.sensor_point else None
     result = run_scenario(task.scenario_path, Path(out_root), Cache(Path(cache_dir)), estimators=task.estimators,
-                          seed=task.seed, record=task.record)
+                          seed=task.seed, record=task.record, scenario=scenario)
     scores = {r.label: {"values": r.scores.values, "meta": r.scores.meta} for r in result.runs}
     return TaskResult(task, scores, time.perf_counter() - t0)
 
@@ -70,11 +79,11 @@ def run_task(task: Task, out_root: str, cache_dir: str) -> TaskResult:
 class Progress:
     """One line on stderr: a bar, runs done, time per run, and the time left."""
 
-    def __init__(self, total: int, already: int = 0, stream=sys.stderr):
+    def __init__(self, total: int, already: int = 0, stream=None):
         self.total, self.done, self.already = total, 0, already
         self.start = time.perf_counter()
-        self.stream = stream
-        self.live = stream.isatty()
+        self.stream = stream or sys.stderr  # looked up now: sys.stderr may have been replaced since import
+        self.live = self.stream.isatty()
 
     def update(self, label: str = "") -> None:
         self.done += 1
@@ -135,26 +144,33 @@ def run_suite(tasks: list[Task], out_root: Path, cache_dir: Path, workers: int =
     pool = _DaskPool(dask_address) if dask_address else _LocalPool(workers or os.cpu_count() or 1)
     out, cache = str(out_root), str(cache_dir)
     try:
-        flights = {}
-        for task in tasks:  # one flight per distinct Truth, however many seeds and estimators share it
+        flights: dict[str, tuple[float, str, int]] = {}  # truth key -> (duration, path, seed) of one task flying it
+        waiting: dict[str, list[int]] = {}  # truth key -> the tasks that run on it
+        for i, task in enumerate(tasks):  # one flight per distinct Truth, however many tasks share it
             scenario = with_seed(load_scenario(task.scenario_path)[0], task.seed)
-            flights.setdefault(truth_key(scenario), (task.scenario_path, task.seed))
-        pending = {pool.submit(fly_once, path, seed, cache) for path, seed in flights.values()}
-        while pending:
-            done, pending = pool.wait_any(pending)
-            for f in done:
-                f.result()  # a flight that fails stops the suite with its own message
+            key = truth_key(scenario)
+            flights.setdefault(key, (scenario.meta.duration_s or 0.0, task.scenario_path, task.seed))
+            waiting.setdefault(key, []).append(i)
+        longest_first = sorted(flights, key=lambda k: -flights[k][0])
+        flying = {pool.submit(fly_once, *flights[k][1:], cache): k for k in longest_first}
         bar = Progress(len(tasks), already) if progress else None
-        futures = {pool.submit(run_task, task, out, cache): i for i, task in enumerate(tasks)}
+        running: dict = {}
         results: list[TaskResult | None] = [None] * len(tasks)
-        pending = set(futures)
+        pending = set(flying)
         while pending:
             done, pending = pool.wait_any(pending)
             for f in done:
+                if f in flying:  # a flight that fails stops the suite with its own message
+                    f.result()
+                    for i in waiting[flying[f]]:  # queued behind the flights still to fly
+                        run = pool.submit(run_task, tasks[i], out, cache)
+                        running[run] = i
+                        pending.add(run)
+                    continue
                 r = f.result()
-                results[futures[f]] = r
+                results[running[f]] = r
                 if bar:
-                    bar.update(f"{Path(r.task.scenario_path).stem} seed {r.task.seed}")
+                    bar.update(f"{variant_name(Path(r.task.scenario_path).stem, r.task.sensor_point)} seed {r.task.seed}")
         return [r for r in results if r is not None]
     finally:
         pool.close()

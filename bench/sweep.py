@@ -1,10 +1,15 @@
-"""Sweeps: a grid of estimator settings run as one suite, scored for the best common setting.
+"""Sweeps: a grid of estimator settings and sensor figures run as one suite, then reported.
 
-``--sweep gravity_kp_per_s=0.05:1.0:20`` is 20 values from 0.05 to 1.0 (linear; ``log:``
-before the range spaces them logarithmically); ``--sweep name=0.1,0.2,0.5`` lists them.
-Several sweeps make a full grid. The best setting is the one with the lowest mean of the
-chosen score over every scenario and seed - one parameter set for every trial, as the BROAD
-benchmark scores - not a per-scenario optimum.
+``--sweep gravity_kp_per_s=0.05:1.0:20`` is 20 values of a DcmConfig field from 0.05 to 1.0
+(linear; ``log:`` before the range spaces them logarithmically); ``--sweep name=0.1,0.2,0.5``
+lists them. ``--sweep sensors.gyro.noise_density_rad_s_rt_hz=log:1e-5:1e-3:5`` varies a
+sensor figure instead (names in ``bench.sensor_variants``). Several sweeps make a full grid.
+
+Estimator settings are tuned: the best common setting is the one with the lowest mean of the
+chosen score over every scenario, seed and sensor point - one parameter set for every trial,
+as the BROAD benchmark scores - not a per-scenario optimum. A sensor figure is not tuned (the
+best gyro is the quietest one): what it shows is the curve, how each scenario's score degrades
+as the figure grows; with estimator settings swept too, the best setting at each sensor point.
 """
 
 from __future__ import annotations
@@ -12,43 +17,67 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 
 import estimator
+from sensors.settings import SensorSettings
 
 from .baseline import collect_results
+from .scenario import Scenario
+from .sensor_variants import PREFIX, Point, check_name, point_label, variant, variant_name, with_figure
 
 
 class SweepError(ValueError):
-    """A --sweep that does not parse or names no DcmConfig field."""
+    """A --sweep that does not parse, names no parameter, or takes a value out of its range."""
+
+
+def _dcm_fields() -> list[str]:
+    return [f.name for f in dataclasses.fields(estimator.DcmConfig)]
+
+
+def _values(spec: str) -> list[float]:
+    if ":" in spec:
+        log = spec.startswith("log:")
+        start, stop, n = spec.removeprefix("log:").split(":")
+        n_i = int(n)
+        if n_i < 2:
+            raise ValueError("N must be at least 2")
+        return (np.geomspace if log else np.linspace)(float(start), float(stop), n_i).tolist()
+    return [float(v) for v in spec.split(",")]
 
 
 def parse_sweep(text: str) -> tuple[str, list[float]]:
+    """NAME and its values, rounded to the 6 digits the results folders show."""
     name, sep, spec = text.partition("=")
-    fields = {f.name for f in dataclasses.fields(estimator.DcmConfig)}
-    if not sep or name not in fields:
-        raise SweepError(f"--sweep {text!r}: expected NAME=START:STOP:N or NAME=V1,V2,... with NAME a DcmConfig field")
+    if not sep or not name:
+        raise SweepError(f"--sweep {text!r}: expected NAME=START:STOP:N or NAME=V1,V2,..., NAME a DcmConfig field or sensors.KIND.FIELD")
+    if name.startswith(PREFIX):
+        try:
+            check_name(name)
+        except ValueError as exc:
+            raise SweepError(f"--sweep {text!r}: {exc}") from None
+    elif name not in _dcm_fields():
+        raise SweepError(f"--sweep {text!r}: {name} is not a DcmConfig field ({', '.join(_dcm_fields())}) nor a sensor figure sensors.KIND.FIELD")
     try:
-        if ":" in spec:
-            log = spec.startswith("log:")
-            start, stop, n = spec.removeprefix("log:").split(":")
-            n_i = int(n)
-            if n_i < 2:
-                raise ValueError("N must be at least 2")
-            values = (np.geomspace if log else np.linspace)(float(start), float(stop), n_i).tolist()
-        else:
-            values = [float(v) for v in spec.split(",")]
+        values = [float(f"{v:.6g}") for v in _values(spec)]
     except ValueError as exc:
         raise SweepError(f"--sweep {text!r}: {exc}") from None
     if not all(math.isfinite(v) for v in values):
         raise SweepError(f"--sweep {text!r}: values must be finite")
+    if name.startswith(PREFIX):
+        for v in values:  # the figure's own range; limits that depend on the scenario are checked per scenario
+            try:
+                with_figure(SensorSettings(), name, v)
+            except ValueError as exc:
+                raise SweepError(f"--sweep {text!r}: {exc}") from None
     return name, values
 
 
 def grid_specs(base: str, sweeps: list[tuple[str, list[float]]]) -> list[tuple[dict[str, float], str]]:
-    """Every point of the grid as (setting, estimator spec ``base:name=value,...``)."""
+    """Every point of an estimator grid as (setting, estimator spec ``base:name=value,...``)."""
     names = [n for n, _ in sweeps]
     out = []
     for combo in itertools.product(*(values for _, values in sweeps)):
@@ -62,63 +91,145 @@ def grid_specs(base: str, sweeps: list[tuple[str, list[float]]]) -> list[tuple[d
 
 
 @dataclasses.dataclass(frozen=True)
-class SweepReport:
-    metric: str
-    points: list[dict[str, float]]
-    per_scenario: dict[str, list[float]]  # scenario -> mean over seeds, per point
-    common: list[float]  # mean over scenarios, per point
+class Grid:
+    """A sweep's points: estimator settings x sensor figures."""
+
+    estimators: list[tuple[dict[str, float], str]]  # (setting, estimator spec); one ({}, spec) when none is swept
+    sensors: list[Point]  # sensor points; one () when no figure is swept
+    tuned: list[str]  # swept estimator settings
+    figures: list[str]  # swept sensor figures
 
     @property
-    def best(self) -> int:
-        return int(np.nanargmin(self.common))
+    def specs(self) -> tuple[str, ...]:
+        return tuple(spec for _, spec in self.estimators)
 
 
-def report(results: Path, specs: list[tuple[dict[str, float], str]], metric: str) -> SweepReport:
+def make_grid(sweeps: list[tuple[str, list[float]]], estimators: tuple[str, ...], scenarios: Iterable[Scenario]) -> Grid:
+    """The grid, every sensor point checked against every scenario before anything flies."""
+    tuned = [(n, v) for n, v in sweeps if not n.startswith(PREFIX)]
+    figures = [(n, v) for n, v in sweeps if n.startswith(PREFIX)]
+    if len(estimators) != 1 or (tuned and (not estimators[0].startswith("dcm") or ":" in estimators[0])):
+        raise SweepError("--sweep runs one estimator: give at most one --estimator (dcm or a dcm variant when a DcmConfig field is swept)")
+    specs = grid_specs(estimators[0], tuned) if tuned else [({}, estimators[0])]
+    points = [tuple(zip([n for n, _ in figures], combo)) for combo in itertools.product(*(v for _, v in figures))]
+    for scenario in scenarios:
+        for point in points:
+            try:
+                variant(scenario, point)
+            except ValueError as exc:
+                raise SweepError(f"--sweep {point_label(point)} on {scenario.meta.name}: {exc}") from None
+    return Grid(specs, points, [n for n, _ in tuned], [n for n, _ in figures])
+
+
+def _mean(values: Iterable[float]) -> float:
+    finite = [v for v in values if math.isfinite(v)]
+    return float(np.mean(finite)) if finite else math.nan
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepReport:
+    metric: str
+    tuned: list[str]
+    figures: list[str]
+    points: list[dict[str, float]]  # every grid point: estimator settings and sensor figures
+    per_scenario: dict[str, list[float]]  # scenario (as written) -> mean over seeds, per point
+    common: list[float]  # mean over scenarios, per point
+
+    def best_among(self, idx: list[int]) -> tuple[dict[str, float], float]:
+        """The estimator setting with the lowest mean over the given points (and its mean)."""
+        by_setting: dict[tuple, list[float]] = {}
+        for i in idx:
+            by_setting.setdefault(tuple(self.points[i][n] for n in self.tuned), []).append(self.common[i])
+        means = {k: _mean(v) for k, v in by_setting.items()}
+        key = min(means, key=lambda k: means[k] if math.isfinite(means[k]) else math.inf)
+        return dict(zip(self.tuned, key)), means[key]
+
+    @property
+    def best(self) -> tuple[dict[str, float], float] | None:
+        """The best common estimator setting over every point; None when only sensor figures vary."""
+        return self.best_among(list(range(len(self.points)))) if self.tuned else None
+
+    def curve(self, name: str) -> list[int]:
+        """The points along ``name``: estimator settings held at the best, other figures at their first value."""
+        hold = {**(self.best[0] if self.tuned else {}), **{f: self.points[0][f] for f in self.figures}}
+        return [i for i, p in enumerate(self.points) if all(p[k] == v for k, v in hold.items() if k != name)]
+
+
+def report(results: Path, grid: Grid, scenarios: list[str], metric: str) -> SweepReport:
+    """Scores of every grid point read back from the results folder; ``scenarios`` are names as written."""
     groups = collect_results(results)
-    scenarios = sorted({scenario for scenario, _ in groups})
-    per = {s: [] for s in scenarios}
-    for point, spec in specs:
-        for s in scenarios:
-            runs = groups.get((s, spec), {})
-            vals = [r.values[metric] for r in runs.values() if metric in r.values]
-            per[s].append(float(np.mean(vals)) if vals else math.nan)
-    common = [float(np.nanmean([per[s][i] for s in scenarios])) for i in range(len(specs))]
-    return SweepReport(metric, [p for p, _ in specs], per, common)
+    points, per = [], {s: [] for s in scenarios}
+    for point in grid.sensors:
+        for setting, spec in grid.estimators:
+            points.append({**setting, **dict(point)})
+            for s in scenarios:
+                runs = groups.get((variant_name(s, point), spec), {})
+                per[s].append(_mean(r.values[metric] for r in runs.values() if metric in r.values))
+    common = [_mean(per[s][i] for s in scenarios) for i in range(len(points))]
+    return SweepReport(metric, grid.tuned, grid.figures, points, per, common)
+
+
+def _setting(point: dict[str, float]) -> str:
+    return ", ".join(f"{k} = {v:.6g}" for k, v in point.items())
 
 
 def format_report(rep: SweepReport) -> str:
-    names = list(rep.points[0])
+    names = rep.tuned + rep.figures
+    width = {n: max(14, len(n)) for n in names}
+    best = rep.best
     lines = [f"sweep of {', '.join(names)} on {rep.metric} (mean over seeds; 'all' = mean over scenarios)"]
-    head = "  ".join(f"{n:>14}" for n in names) + f"  {'all':>10}  " + "  ".join(f"{s[:14]:>14}" for s in rep.per_scenario)
-    lines.append(head)
+    lines.append("  ".join(f"{n:>{width[n]}}" for n in names) + f"  {'all':>10}  " + "  ".join(f"{s[:14]:>14}" for s in rep.per_scenario))
     for i, point in enumerate(rep.points):
-        mark = "  <- best" if i == rep.best else ""
-        cells = "  ".join(f"{point[n]:>14.6g}" for n in names)
+        mark = "  <- best" if best and all(point[k] == v for k, v in best[0].items()) else ""
+        cells = "  ".join(f"{point[n]:>{width[n]}.6g}" for n in names)
         per = "  ".join(f"{rep.per_scenario[s][i]:>14.3f}" for s in rep.per_scenario)
         lines.append(f"{cells}  {rep.common[i]:>10.3f}  {per}{mark}")
-    best = rep.points[rep.best]
-    lines.append("best common setting: " + ", ".join(f"{k} = {v:.6g}" for k, v in best.items()) + f" ({rep.metric} {rep.common[rep.best]:.3f})")
+    if best:
+        lines.append(f"best common setting: {_setting(best[0])} ({rep.metric} {best[1]:.3f})")
+    if best and rep.figures:
+        for point in dict.fromkeys(tuple((f, p[f]) for f in rep.figures) for p in rep.points):
+            idx = [i for i, p in enumerate(rep.points) if all(p[f] == v for f, v in point)]
+            setting, score = rep.best_among(idx)
+            lines.append(f"  at {_setting(dict(point))}: best {_setting(setting)} ({rep.metric} {score:.3f})")
+    for name in rep.figures:
+        idx = rep.curve(name)
+        lo, hi = rep.points[idx[0]][name], rep.points[idx[-1]][name]
+        lines.append(f"{rep.metric} from {name} = {lo:.6g} to {hi:.6g}:")
+        for s, values in rep.per_scenario.items():
+            lines.append(f"  {s}: {values[idx[0]]:.3f} -> {values[idx[-1]]:.3f}")
     return "\n".join(lines)
+
+
+def _geometric(x: list[float]) -> bool:
+    """Values spaced by a constant ratio (a log: sweep), drawn on a log axis."""
+    return len(x) > 2 and min(x) > 0 and bool(np.allclose(np.diff(np.log(x)), math.log(x[1] / x[0]), rtol=1e-3))
 
 
 def plot(rep: SweepReport, out_dir: Path) -> list[Path]:
     """One PNG per swept parameter: the score against it, per scenario and their mean (other
-    parameters held at the best setting)."""
+    parameters held as ``SweepReport.curve`` says)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     paths = []
-    best = rep.points[rep.best]
-    for name in rep.points[0]:
-        idx = [i for i, p in enumerate(rep.points) if all(p[k] == best[k] for k in p if k != name)]
+    best = rep.best
+    for name in rep.tuned + rep.figures:
+        idx = rep.curve(name)
         x = [rep.points[i][name] for i in idx]
+        figure = name in rep.figures  # its finding is each scenario's curve, not their mean's minimum
         fig, ax = plt.subplots(figsize=(7, 4.2), dpi=100)
         for scenario, values in rep.per_scenario.items():
-            ax.plot(x, [values[i] for i in idx], lw=1, alpha=0.6, label=scenario)
-        ax.plot(x, [rep.common[i] for i in idx], "k-o", lw=2.5, label="mean (all scenarios)")
-        ax.axvline(best[name], color="k", ls=":", lw=1)
+            ax.plot(x, [values[i] for i in idx], **({"lw": 1.8, "marker": "o"} if figure else {"lw": 1, "alpha": 0.6}), label=scenario)
+        ax.plot(x, [rep.common[i] for i in idx], "k--" if figure else "k-o", lw=1.5 if figure else 2.5, label="mean (all scenarios)")
+        if best and name in best[0]:
+            ax.axvline(best[0][name], color="k", ls=":", lw=1)
+        if _geometric(x):
+            ax.set_xscale("log")
+        held = {k: v for k, v in rep.points[idx[0]].items() if k != name}
+        if held:
+            ax.set_title("held at " + _setting(held), fontsize=8)
         ax.set_xlabel(name)
         ax.set_ylabel(rep.metric)
         ax.grid(alpha=0.3)
