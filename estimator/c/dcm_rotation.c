@@ -127,42 +127,41 @@ void dcm_from_euler(dcm_real roll_rad, dcm_real pitch_rad, dcm_real yaw_rad, dcm
     R[2][2] = cp * cr;
 }
 
-#ifdef DCM_SINGLE_PRECISION
-#define euler_atan2 atan2f
-#else
 /* atan2 to within a few ulp, about three times faster than a libm's (the Euler outputs of
- * every replayed sample need three). With t = min/max of |y|, |x| in [0, 1] and c = k/8 the
- * nearest eighth, atan t = atan c + atan u with u = (t - c) / (1 + t c), |u| < 1/16, whose
- * series to u^11 leaves under 2e-17. */
-static const double ATAN_EIGHTHS[9] = {
-    0, 0.12435499454676144, 0.24497866312686414, 0.35877067027057225, 0.46364760900080609,
-    0.55859931534356244, 0.64350110879328437, 0.71882999962162453, 0.78539816339744828,
+ * every replayed sample need three), in either precision. With t = min/max of |y|, |x| in
+ * [0, 1] and c = k/8 the nearest eighth, atan t = atan c + atan u with u = (t - c) / (1 + t c),
+ * |u| < 1/16, whose series to u^11 leaves under 2e-17. */
+static const dcm_real ATAN_EIGHTHS[9] = {
+    DCM_REAL(0), DCM_REAL(0.12435499454676144), DCM_REAL(0.24497866312686414), DCM_REAL(0.35877067027057225),
+    DCM_REAL(0.46364760900080609), DCM_REAL(0.55859931534356244), DCM_REAL(0.64350110879328437),
+    DCM_REAL(0.71882999962162453), DCM_REAL(0.78539816339744828),
 };
 
-static double euler_atan2(double y, double x)
+static dcm_real euler_atan2(dcm_real y, dcm_real x)
 {
-    double ay = fabs(y), ax = fabs(x);
-    double hi = ay > ax ? ay : ax, lo = ay > ax ? ax : ay;
-    if (!(hi > 0.0)) {
-        return 0.0;
+    dcm_real ay = dcm_fabs(y), ax = dcm_fabs(x);
+    dcm_real hi = ay > ax ? ay : ax, lo = ay > ax ? ax : ay;
+    if (!(hi > DCM_REAL(0))) {
+        return DCM_REAL(0);
     }
-    double t = lo / hi;
-    int k = (int)(t * 8.0 + 0.5);
-    double c = 0.125 * k;
-    double u = (lo - c * hi) / (hi + c * lo);
-    double u2 = u * u;
-    double series =
-        u * (1.0 - u2 * (1.0 / 3 - u2 * (1.0 / 5 - u2 * (1.0 / 7 - u2 * (1.0 / 9 - u2 * (1.0 / 11))))));
-    double a = ATAN_EIGHTHS[k] + series;
+    dcm_real t = lo / hi;
+    int k = (int)(t * DCM_REAL(8) + DCM_REAL(0.5));
+    dcm_real c = DCM_REAL(0.125) * (dcm_real)k;
+    dcm_real u = (lo - c * hi) / (hi + c * lo);
+    dcm_real u2 = u * u;
+    dcm_real series =
+        u * (DCM_REAL(1) -
+             u2 * (DCM_REAL(1.0 / 3) -
+                   u2 * (DCM_REAL(1.0 / 5) - u2 * (DCM_REAL(1.0 / 7) - u2 * (DCM_REAL(1.0 / 9) - u2 * DCM_REAL(1.0 / 11))))));
+    dcm_real a = ATAN_EIGHTHS[k] + series;
     if (ay > ax) {
-        a = 1.5707963267948966 - a;
+        a = DCM_REAL(1.5707963267948966) - a;
     }
-    if (x < 0.0) {
-        a = 3.141592653589793 - a;
+    if (x < DCM_REAL(0)) {
+        a = DCM_REAL(3.141592653589793) - a;
     }
-    return y < 0.0 ? -a : a;
+    return y < DCM_REAL(0) ? -a : a;
 }
-#endif
 
 void dcm_to_euler(const dcm_real R[][3], dcm_real rpy_rad[3])
 {
