@@ -48,9 +48,24 @@ def test_slow_rotation_trial_within_bound():
     total = rms(2 * np.arccos(np.clip(w, 0, 1)))
     heading = rms(2 * np.arctan(z / w))
     inclination = rms(2 * np.arccos(np.clip(np.sqrt(w * w + z * z), 0, 1)))
-    # Measured 1.9 deg total (1.7 heading, 0.75 inclination); VQF scores 3.4 on this trial in
+    # Measured 1.6 deg total (1.2 heading, 1.0 inclination); VQF scores 3.4 on this trial in
     # benchmarks/broad_accuracy.py. 3 deg leaves room for rounding and platform differences
-    # while still failing any real regression (the previous gains scored 3.1, the slow loop's
+    # while still failing any real regression (earlier gains scored 3.1, the slow loop's
     # heading error alone 2.4).
     assert total < 3.0, (total, heading, inclination)
     assert inclination < 1.5
+
+
+def test_beats_madgwick_on_the_three_trials_with_one_default_config():
+    """The published Madgwick figure over BROAD is 4.96 deg total RMSE (Mahony 7.49): with its
+    defaults, the same for every trial, the estimator must do better on the trials here."""
+    from bench.replay_backend import broad_errors_deg, broad_trials, load_broad
+
+    totals = []
+    for path in broad_trials(BROAD):
+        truth, meas = load_broad(path)
+        est = estimator.replay(meas.imu_t_s, meas.gyro_rad_s, meas.accel_m_s2, mag_t_s=meas.mag_t_s, mag_uT=meas.mag_uT)
+        totals.append(broad_errors_deg(truth, est)["total"])
+    # measured 1.61, 3.70 and 2.42 deg: mean 2.58 (VQF offline 3.47 on the same three)
+    assert np.mean(totals) < 4.96, totals
+    assert max(totals) < 4.96, totals

@@ -117,9 +117,9 @@ def test_dcm_scores_like_the_benchmark_on_trial_01():
     truth, meas = broad(TRIALS[0])
     est = resolve("dcm")[1](meas)
     e = broad_errors_deg(truth, est)
-    # measured 1.88 total (1.68 heading, 0.83 inclination) with the current gains, 1.03 with
-    # the previous ones, as benchmarks/broad_accuracy.py prints; 2.5 deg leaves room for
-    # tuning while failing a broken frame mapping (tens of degrees)
+    # measured 1.61 total (1.24 heading, 1.02 inclination), as benchmarks/broad_accuracy.py
+    # prints; 2.5 deg leaves room for tuning while failing a broken frame mapping (tens of
+    # degrees)
     assert e["total"] < 2.5 and e["inclination"] < 1.5, e
     assert e["samples"] > 30000
     # the pipeline's own scoring runs on the same data unchanged; its movement phase agrees
