@@ -447,6 +447,43 @@ static void test_mag_calibration_applied(void)
     CHECK(!dcm_settings_valid(&s), "a mirroring soft-iron matrix accepted");
 }
 
+/* Rejection and recovery: a DCM thrown 57 deg off in roll (half a second of a clipped gyro)
+ * at rest. Gravity then disagrees far beyond gravity_reject_angle_rad and is ignored, as an
+ * acceleration would be, until the accelerometer has been plainly gravity (|a| = g, its
+ * earth-axes direction still) for recovery_time_s; then start-up gains find the attitude
+ * again. The field is exact, so heading follows once tilt is back. */
+static void test_lost_attitude_rejected_then_recovered(void)
+{
+    const double field_ned_uT[3] = {20.0, 0.0, 45.0};
+    dcm_real truth[3][3], f[3], m[3], zero[3] = {0, 0, 0}, clip[3] = {2, 0, 0};
+    dcm_from_euler((dcm_real)(-8 * DEG), (dcm_real)(5 * DEG), (dcm_real)(40 * DEG), truth);
+    rest_accel(truth, f);
+    body_field(truth, field_ned_uT, m);
+    dcm_state st;
+    dcm_init(&st, NULL);
+    double err_after_clip = 0, err_end = 0;
+    uint32_t rejections_before_recovery = 0;
+    for (int k = 0; k < 100 * 100; k++) {
+        double t = k / 100.0;
+        dcm_update_imu(&st, t, t >= 30.0 && t < 30.5 ? clip : zero, f);
+        dcm_update_mag(&st, t, m);
+        dcm_real R[3][3];
+        dcm_get_dcm(&st, &R[0][0]);
+        if (k == 100 * 31) {
+            err_after_clip = angle_between(R, truth) / DEG;
+            rejections_before_recovery = dcm_get_diagnostics(&st).gravity_rejections;
+        }
+        err_end = angle_between(R, truth) / DEG;
+    }
+    dcm_diagnostics d = dcm_get_diagnostics(&st);
+    CHECK(err_after_clip > 30.0, "clip left %.3g deg", err_after_clip);
+    CHECK(rejections_before_recovery > 0, "the lost attitude's gravity was not rejected");
+    CHECK(d.recoveries >= 1, "no recovery");
+    /* 10 s of evidence (plus the 1 s filter), then start-up's convergence (seconds): at 100 s,
+     * 70 s after the clip, only rounding and the filters' tails are left. */
+    CHECK(err_end < 0.5, "attitude error %.3g deg 70 s after the clip", err_end);
+}
+
 int main(void)
 {
     test_default_settings_valid();
@@ -463,6 +500,7 @@ int main(void)
     test_gps_jump_rejected();
     test_baro_altitude();
     test_mag_calibration_applied();
+    test_lost_attitude_rejected_then_recovered();
     printf("%s precision: %d failure(s)\n", PRECISION_NAME, failures);
     return failures ? 1 : 0;
 }
