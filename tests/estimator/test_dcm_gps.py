@@ -253,3 +253,18 @@ def test_heading_thrown_off_in_gps_aided_flight_is_found_again():
     # loops (measured 2.3 deg at 70 s, 0.8 at 100 s): within 3 deg from half a minute on.
     # Unrecovered, it would stay at 39 deg.
     assert err_deg[t > 70.0].max() < 3.0
+
+
+def test_accel_offset_not_learnt_from_a_turns_attitude_error():
+    """No magnetometer and a 30 deg heading error at the start: GPS finds heading in the 45 deg
+    turn, and meanwhile the velocity innovation is the turn's 9.8 m/s^2 seen through the wrong
+    heading. Learnt as an offset it would read a quarter of a m/s^2 (measured 0.245 with the
+    offset learning left on in turns); the exact accelerometer has none."""
+    t, R, gyro, f, mag, pos, vel = _flight(150.0, 45.0, turn_start_s=30.0, yaw0_deg=30.0)
+    gps_t, gps_p, gps_v = _gps(t, pos, vel)
+    baro_t = t[::2]
+    baro_p = _isa_pressure_pa(500.0 - pos[::2, 2])
+    est = estimator.replay(t, gyro, f, gps_t_s=gps_t, gps_pos_ned_m=gps_p, gps_vel_ned_m_s=gps_v,
+                           baro_t_s=baro_t, baro_pressure_pa=baro_p, config=_config())
+    # measured 0.006 m/s^2 at most (the roll-in and roll-out, where the flight is nearly steady)
+    assert np.abs(est.accel_offset_m_s2).max() < 0.03
