@@ -287,8 +287,9 @@ static dcm_real startup_factor(const dcm_state *state)
  * low-passed motion: its magnitude close to the one learnt in quiet motion, and its direction
  * in earth axes (through the DCM, right or wrong) holding still. A turn's centripetal
  * acceleration fails both: it adds to the magnitude and swings round the vertical with the
- * heading. Gravity seen through a DCM that is wrong by a fixed rotation passes. */
-static void gather_gravity_evidence(dcm_state *state, const dcm_real u_earth[3], dcm_real norm, dcm_real k, dcm_real dt)
+ * heading. Gravity seen through a DCM that is wrong by a fixed rotation passes. Returns the
+ * low-passed direction's length (the rejection test uses it too). */
+static dcm_real gather_gravity_evidence(dcm_state *state, const dcm_real u_earth[3], dcm_real norm, dcm_real k, dcm_real dt)
 {
     const dcm_settings *s = &state->settings;
     state->accel_norm_lp_m_s2 += k * (norm - state->accel_norm_lp_m_s2);
@@ -310,13 +311,14 @@ static void gather_gravity_evidence(dcm_state *state, const dcm_real u_earth[3],
         for (int i = 0; i < 3; i++) {
             anchor[i] = u_earth[i]; /* a unit vector */
         }
-        return;
+        return dir_norm;
     }
     if (dcm_fabs(state->accel_norm_lp_m_s2 - state->accel_norm_ref_m_s2) <= s->recovery_accel_tolerance_m_s2) {
         state->gravity_evidence_s += dt;
     } else {
         state->gravity_evidence_s = DCM_REAL(0);
     }
+    return dir_norm;
 }
 
 /* Learn the accelerometer's magnitude in quiet motion (g, give or take what the sensor's own
@@ -936,7 +938,7 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
         dcm_real inv = DCM_REAL(1) / norm;
         dcm_real u[3] = {down[0] * inv, down[1] * inv, down[2] * inv};
         dcm_real u_earth[3] = {dcm_dot3(state->R[0], u), dcm_dot3(state->R[1], u), dcm_dot3(state->R[2], u)};
-        gather_gravity_evidence(state, u_earth, norm, k, dt);
+        dcm_real dir_norm = gather_gravity_evidence(state, u_earth, norm, k, dt);
         d->gravity_evidence_s = state->gravity_evidence_s;
         /* Filtered reference: the earth-axes down, low-passed; its error c = R^T (d x z). The
          * filter sees a drift of the DCM (a wrong gyro offset) only after its time constant: a
@@ -985,7 +987,6 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
         /* Rejection looks at the low-passed direction: sustained accelerations (a turn, a
          * take-off run) are rejected, bumps that come and go are left to the trust and the
          * loop's averaging. Its angle to the earth vertical is the low-passed error. */
-        dcm_real dir_norm = dcm_norm3(state->accel_dir_lp);
         dcm_real cos_error_lp = dir_norm > TINY ? state->accel_dir_lp[2] / dir_norm : cos_error;
         if (!accept_gravity(state, shaken ? DCM_REAL(1) : cos_error_lp, dt)) {
             trust = DCM_REAL(0);

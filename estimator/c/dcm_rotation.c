@@ -85,7 +85,10 @@ static bool normalise_row(dcm_real v[3])
 
 dcm_renorm_result dcm_renormalise(dcm_real R[][3])
 {
-    if (!dcm_all_finite(&R[0][0], 9)) {
+    /* One test for all nine: a NaN or an infinity anywhere makes the sum non-finite (the
+     * entries of a DCM are far from overflowing it). */
+    const dcm_real *r = &R[0][0];
+    if (!isfinite(r[0] + r[1] + r[2] + r[3] + r[4] + r[5] + r[6] + r[7] + r[8])) {
         return DCM_RENORM_BROKEN;
     }
     dcm_real *X = R[0], *Y = R[1];
