@@ -56,7 +56,7 @@ def _online_error_ratio(meas, config) -> float:
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured 21 % of the field here, 4.6-31 % after 60 s over rig-tumble.toml seeds 11-16 "
+    "measured 22 % of the field here, 4.6-32 % after 60 s over rig-tumble.toml seeds 11-16 "
     "(benchmarks/mag_calibration.py): the core learns the offset only from readings its field "
     "check trusts (|m| within 5 % of the learnt magnitude), which an uncorrected 25 uT offset "
     "rarely leaves, and an offset alone cannot absorb 10 % soft iron (7 % with the check off; "
