@@ -198,7 +198,7 @@ typedef struct {
     bool gravity_recovering;          /* following gravity again after a long rejection */
     bool heading_recovering;
     bool in_startup;                  /* last IMU update ran with start-up gains */
-    dcm_real gravity_error_rad;       /* angle between measured and estimated down */
+    dcm_real gravity_error_rad;       /* angle between measured (filtered) and estimated down */
     dcm_real heading_error_rad;       /* heading error, signed, about earth down */
     dcm_real accel_trust;             /* weight given to the last gravity error, 0..1 */
     dcm_real heading_trust;           /* weight given to the last heading error, 0..1 */
