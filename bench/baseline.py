@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from contracts import ContractError, Scores, write_atomically
+from contracts import ContractError, Scores, read_json_document, write_atomically
 
 KIND = "baseline"
 SCHEMA_VERSION = 1
@@ -84,13 +84,7 @@ def save_baseline(results: Path, out: Path) -> dict:
 
 
 def load_baseline(path: Path) -> dict:
-    path = Path(path)
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise BaselineError(f"{path}: not a readable baseline ({exc})") from None
-    if not isinstance(doc, dict) or doc.get("kind") != KIND:
-        raise BaselineError(f"{path}: not a baseline file (kind = {doc.get('kind') if isinstance(doc, dict) else None!r})")
+    doc = read_json_document(path, KIND, "baseline file", BaselineError)
     if doc.get("schema_version") != SCHEMA_VERSION:
         raise BaselineError(f"{path}: schema_version {doc.get('schema_version')!r}, expected {SCHEMA_VERSION}")
     return doc

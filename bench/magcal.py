@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.optimize import least_squares
 
-from contracts import write_atomically
+from contracts import read_json_document, write_atomically
 
 if TYPE_CHECKING:
     from estimator import DcmConfig
@@ -105,12 +105,7 @@ class MagCalibration:
     def load(cls, path: str | os.PathLike) -> MagCalibration:
         """Read a file ``save`` wrote; CalibrationError names the file and the field at fault."""
         path = Path(path)
-        try:
-            doc = json.loads(path.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise CalibrationError(f"{path}: not a readable calibration file ({exc})") from None
-        if not isinstance(doc, dict) or doc.get("kind") != FORMAT:
-            raise CalibrationError(f"{path}: not a {FORMAT} file")
+        doc = read_json_document(path, FORMAT, "calibration file", CalibrationError)
         h = _field_array(path, doc, "hard_iron_uT", (3,), "3 numbers (uT)")
         W = _field_array(path, doc, "soft_iron", (3, 3), "a 3x3 matrix")
         if not np.linalg.det(W) > 0:

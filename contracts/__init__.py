@@ -46,6 +46,20 @@ def write_atomically(path: str | os.PathLike, write) -> Path:
     return path
 
 
+def read_json_document(path: str | os.PathLike, kind: str, what: str, error: type[Exception]) -> dict:
+    """The JSON object in ``path`` whose ``"kind"`` is ``kind``; otherwise ``error`` with a
+    message naming the file (``what`` names the file type in it: "baseline file")."""
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise error(f"{path}: not a readable {what} ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("kind") != kind:
+        found = doc.get("kind") if isinstance(doc, dict) else doc
+        raise error(f"{path}: not a {kind} file (kind = {found!r})")
+    return doc
+
+
 def quaternion_wxyz_from_dcm(R: np.ndarray) -> np.ndarray:
     """Unit quaternions (w, x, y, z), w >= 0, of (N, 3, 3) DCMs: the same rotation, v' = q v q*.
 
@@ -396,13 +410,7 @@ class Scores:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Scores:
-        path = Path(path)
-        try:
-            doc = json.loads(path.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise ContractError(f"{path}: not a readable scores file ({exc})") from None
-        if not isinstance(doc, dict) or doc.get("kind") != cls.kind:
-            raise ContractError(f"{path}: not a scores file (kind={doc.get('kind') if isinstance(doc, dict) else doc!r})")
+        doc = read_json_document(path, cls.kind, "scores file", ContractError)
         if doc.get("schema_version") != SCHEMA_VERSION:
             raise ContractError(f"{path}: schema_version {doc.get('schema_version')!r}, expected {SCHEMA_VERSION}")
         return cls(values=doc.get("values", {}), meta=doc.get("meta", {}))
