@@ -385,16 +385,13 @@ def online_hard_iron_uT(meas, config: DcmConfig) -> tuple[np.ndarray, np.ndarray
     reading, streaming ``meas`` (IMU, magnetometer, GPS, barometer, merged by time as
     ``estimator.replay`` merges them) through ``estimator.DcmEstimator``.
 
-    The learner works on readings ``config`` has already calibrated, ``m_cal = S (m - h)``; its
-    offset o there is the raw-axes centre ``h + S^-1 o``, which is what is returned, so it
-    compares with the injected hard iron whatever calibration is loaded. Returns
-    (mag_t_s (N,), hard iron (N, 3) uT).
+    Returned in the sensor's own axes (``DcmConfig.sensor_axes_hard_iron_uT``), so it compares
+    with the injected hard iron whatever calibration is loaded. Returns (mag_t_s (N,), hard
+    iron (N, 3) uT).
     """
     import estimator
 
     est = estimator.DcmEstimator(config)
-    S = np.reshape(config.mag_soft_iron_matrix, (3, 3))
-    h = np.asarray(config.mag_hard_iron_uT)
     # at equal times the IMU goes first, then magnetometer, GPS and barometer, as in replay
     streams = (meas.imu_t_s, meas.mag_t_s, meas.gps_available_t_s, meas.baro_t_s)
     t = np.concatenate(streams)
@@ -412,4 +409,4 @@ def online_hard_iron_uT(meas, config: DcmConfig) -> tuple[np.ndarray, np.ndarray
             est.update_gps(meas.gps_available_t_s[i], meas.gps_pos_ned_m[i], meas.gps_vel_ned_m_s[i])
         else:
             est.update_baro(meas.baro_t_s[i], meas.baro_pressure_pa[i])
-    return meas.mag_t_s.copy(), h + np.linalg.solve(S, offsets.T).T
+    return meas.mag_t_s.copy(), config.sensor_axes_hard_iron_uT(offsets)

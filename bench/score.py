@@ -14,6 +14,7 @@ import dataclasses
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
+import estimator
 from contracts import Estimate, Measurements, Scores, Truth, quaternion_wxyz_from_dcm
 
 
@@ -141,12 +142,9 @@ def _offset_errors(measurements: Measurements, estimate: Estimate) -> dict[str, 
     field = measurements.meta.get("earth_field_ned_uT")
     known = injected is not None and len(injected) and np.all(np.isfinite(injected))  # not in recordings
     if learnt is not None and known and field is not None:
-        # the online offset o acts on readings the configured calibration already corrected,
-        # S (m - h): in the sensor's own axes it stands for the centre h + S^-1 o
-        config = estimate.meta.get("config", {})
-        h = np.asarray(config.get("mag_hard_iron_uT", np.zeros(3)), dtype=np.float64)
-        S = np.reshape(np.asarray(config.get("mag_soft_iron_matrix", np.eye(3)), dtype=np.float64), (3, 3))
-        centre = h + np.linalg.solve(S, np.asarray(learnt, dtype=np.float64))
+        # the online offset acts on readings the configured calibration already corrected
+        config = estimator.DcmConfig(**estimate.meta.get("config", {}))
+        centre = config.sensor_axes_hard_iron_uT(learnt)
         out["mag_offset_error_end_ratio"] = float(np.linalg.norm(centre - _tail_mean(injected)) / np.linalg.norm(field))
     return out
 

@@ -219,6 +219,14 @@ class DcmConfig:
         """Field name -> value: JSON-able, and the form the C binding takes."""
         return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
 
+    def sensor_axes_hard_iron_uT(self, online_offset_uT) -> np.ndarray:
+        """The hard iron the online offset ``o`` (3,) or (N, 3) stands for in the sensor's own
+        axes: it acts on readings this configuration already calibrated, ``S (m - h)``, so it is
+        the centre ``h + S^-1 o``, comparable with an injected hard iron whatever is loaded."""
+        S = np.reshape(self.mag_soft_iron_matrix, (3, 3))
+        o = np.asarray(online_offset_uT, dtype=np.float64)
+        return np.asarray(self.mag_hard_iron_uT) + np.linalg.solve(S, o.T).T
+
     def with_mag_calibration(self, hard_iron_uT, soft_iron) -> DcmConfig:
         """This configuration with a magnetometer calibration: offset (3,) uT and the
         correction matrix (3, 3), as ``bench calibrate`` writes them."""
