@@ -25,7 +25,7 @@ from bench.estimators import _dcm, resolve
 from bench.magcal import MagCalibration
 from bench.pipeline import get_measurements, get_truth, with_seed
 from bench.scenario import load_scenario
-from bench.score import errors_of
+from bench.score import errors_of, score
 from contracts import Measurements, Truth
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
@@ -69,14 +69,11 @@ def offsets_and_position(seeds: list[int], cache: Cache) -> None:
     for seed in seeds:
         truth, meas = _flight("bank-45-sustained", seed, cache)
         est = resolve("dcm")[1](meas)
+        scores = score(truth, meas, est)  # offset and position errors as every run scores them
         tail = slice(len(est) * 9 // 10, None)
         learnt = est.accel_offset_m_s2[tail].mean(axis=0)
         injected = meas.injected_accel_bias_m_s2[tail].mean(axis=0)
-        ratio = np.linalg.norm(learnt - injected) / np.linalg.norm(injected)
-        fixes = meas.gps_available_t_s[0]
-        at = est.t_s >= fixes
-        pos = np.stack([np.interp(est.t_s, truth.t_s, truth.pos_ned_m[:, i]) for i in range(3)], axis=1)
-        est_rms = np.sqrt(np.mean(np.sum((est.pos_ned_m[at, :2] - pos[at, :2]) ** 2, axis=1)))
+        ratio, est_rms = scores["accel_offset_error_end_ratio"], scores["pos_horizontal_rms_m"]
         gps_pos = np.stack([np.interp(meas.gps_t_s, truth.t_s, truth.pos_ned_m[:, i]) for i in range(3)], axis=1)
         gps_rms = np.sqrt(np.mean(np.sum((meas.gps_pos_ned_m[:, :2] - gps_pos[:, :2]) ** 2, axis=1)))
         print(f"  seed {seed}: offset learnt {np.round(learnt, 3)}, injected {np.round(injected, 3)}, error "
