@@ -1000,7 +1000,8 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
         }
         d->accel_trust = trust;
         if (trust > DCM_REAL(0)) {
-            dcm_real gain = startup_factor(state) * spin_factor;
+            dcm_real startup_now = startup_factor(state); /* after any recovery just begun */
+            dcm_real gain = startup_now * spin_factor;
             d->gain_factor = gain;
             /* Proportional action rotates towards the reference now; integral action learns
              * the gyro error that keeps causing the difference, for the next samples. */
@@ -1018,13 +1019,13 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
                  * sustained acceleration (a take-off run) a larger error. */
                 dcm_real w = (!d->in_startup && !fast_spin &&
                               cos_error < state->cos_integral_limit) ? DCM_REAL(0) : DCM_REAL(1);
-                /* Raised integral gain only while the accelerometer is quiet (its noise below
-                 * rest_accel_m_s2): shaken, the reference carries accelerations to be averaged,
-                 * not learnt. */
-                dcm_real startup_now = quiet ? startup_factor(state) : DCM_REAL(1);
+                /* Raised integral gain only when quiet (at rest, accelerometer noise below
+                 * rest_accel_m_s2): in motion the reference carries accelerations to be
+                 * averaged, not learnt. */
+                dcm_real startup_ki = quiet ? startup_now : DCM_REAL(1);
                 dcm_real noise_factor = DCM_REAL(1) / (DCM_REAL(1) + noise2 / noise_ref2);
                 integrate_bias(state, error,
-                               s->gravity_ki_per_s2 * startup_now * startup_now * trust * trust * noise_factor * w * dt);
+                               s->gravity_ki_per_s2 * startup_ki * startup_ki * trust * trust * noise_factor * w * dt);
             }
             d->gravity_correction_applied = true;
         }

@@ -103,10 +103,11 @@ typedef struct {
      * rest_accel_m_s2 of its low-passed value, sample after sample. When motion begins after
      * rest_time_s at rest in start-up, start-up ends: tilt and offset were found at rest, and
      * raised gains (which never reject) would follow a take-off run's false tilt. Start-up
-     * raises the integral gains only while the accelerometer is quiet (its noise, below,
-     * under rest_accel_m_s2): shaken, the references carry accelerations (turbulence) that a
-     * raised integrator would learn as offset, and a flight controller's boot calibration
-     * leaves only a small residual to find. */
+     * raises the integral gains only at rest (the rest test held for motion_filter_time_s)
+     * with a quiet accelerometer (its noise, below, under rest_accel_m_s2): in motion, a
+     * flight started in the air above all, the references carry accelerations and tilt
+     * errors that a raised integrator would learn as offset, and a flight controller's boot
+     * calibration leaves only a small residual to find. */
     dcm_real rest_rate_rad_s;            /* 0.05 (2.9 deg/s) */
     dcm_real rest_accel_m_s2;            /* 0.3 */
     dcm_real rest_time_s;                /* 5 */
