@@ -72,7 +72,7 @@ class DcmConfig:
     mag_reference_time_s: float = 30.0
     # Rest: bias-corrected rate below rest_rate_rad_s and accelerometer within rest_accel_m_s2
     # of its low-passed value. Start-up ends when motion follows rest_time_s of rest, and
-    # raises the integral gains only while the accelerometer noise is below rest_accel_m_s2.
+    # raises the integral gains only at rest with the accelerometer noise below rest_accel_m_s2.
     rest_rate_rad_s: float = 0.05
     rest_accel_m_s2: float = 0.3
     rest_time_s: float = 5.0
