@@ -3,11 +3,10 @@
 1. ``bench calibrate scenarios/rig-tumble.toml``: the batch ellipsoid fit against the injected
    hard and soft iron (targets: hard iron within 1 % of the field, soft iron within 1 %
    relative Frobenius, corrected magnitude RMS at most 1 %).
-2. The estimator's online offset learner on the same tumble, no calibration loaded (target:
-   within 2 % of the field after 60 s of tumbling), beside two diagnostic runs that take away
-   what stands in its way: the soft iron (the batch soft iron loaded) and the
-   field-consistency check it learns behind (``mag_field_tolerance_ratio`` = 1); and the
-   target's spread over other seeds of the tumble.
+2. The estimator's online iron learner on the same tumble, no calibration loaded (target:
+   hard iron within 2 % of the field after 60 s of tumbling), with the soft iron it learnt
+   beside it, a diagnostic run with the batch soft iron loaded (hard iron left to learn), and
+   the target's spread over other seeds of the tumble.
 3. The DCM estimator's heading error without and with the calibration file
    (``dcm:mag_calibration=FILE``) on other flights of the same sensor unit: the rig's gimbal
    programme, and the quadrotor path flown with the rig's hard and soft iron; beside it the
@@ -49,21 +48,31 @@ def _online_error_ratios(meas, config, after_s: np.ndarray) -> np.ndarray:
     return np.linalg.norm(h_uT[at] - injected, axis=1) / np.linalg.norm(meas.meta["earth_field_ned_uT"])
 
 
+def _soft_iron_error(meas, config, until_s: float) -> float:
+    """Relative Frobenius distance of the soft iron learnt by ``until_s`` from the injected
+    one's inverse, both scaled to trace 3 (the field's scale is free)."""
+    imu, mag = meas.imu_t_s <= until_s, meas.mag_t_s <= until_s
+    est = estimator.replay(meas.imu_t_s[imu], meas.gyro_rad_s[imu], meas.accel_m_s2[imu], mag_t_s=meas.mag_t_s[mag],
+                           mag_uT=meas.mag_uT[mag], config=config)
+    learnt = np.asarray(est.meta["mag_soft_iron"])
+    want = np.linalg.inv(np.asarray(meas.meta["injected"]["mag_soft_iron"]))
+    learnt, want = 3 * learnt / np.trace(learnt), 3 * want / np.trace(want)
+    return float(np.linalg.norm(learnt - want) / np.linalg.norm(want))
+
+
 def _online(meas, rest_s: float, cal: MagCalibration, tumble: Path, cache_dir: Path | None) -> None:
     base = estimator.DcmConfig(mag_declination_rad=meas.meta["mag_declination_rad"])
-    soft_only = base.with_mag_calibration(np.zeros(3), cal.soft_iron)
-    # a tolerance of 100 % of the learnt magnitude (and dip) passes every reading: the check is off
     runs = {
         "default settings (the target)": base,
-        "field check off": dataclasses.replace(base, mag_field_tolerance_ratio=1.0),
-        "batch soft iron loaded": soft_only,
-        "batch soft iron loaded, field check off": dataclasses.replace(soft_only, mag_field_tolerance_ratio=1.0),
+        "batch soft iron loaded": base.with_mag_calibration(np.zeros(3), cal.soft_iron),
     }
     print("\nonline hard-iron cancellation on the tumble, |learnt - injected| / field after s of tumbling:")
     print(f"  {'':42}" + "".join(f"{t:>8.0f} s" for t in TUMBLING_S))
     for name, config in runs.items():
         ratios = _online_error_ratios(meas, config, rest_s + np.array(TUMBLING_S))
         print(f"  {name:42}" + "".join(f"{r * 100:8.1f} %" for r in ratios))
+    soft = [_soft_iron_error(meas, base, rest_s + t) for t in TUMBLING_S]
+    print(f"  {'default settings: its soft iron (rel. Frob.)':42}" + "".join(f"{r * 100:8.1f} %" for r in soft))
     at_60_s = []
     for seed in OTHER_SEEDS:
         other, _ = load_input(tumble, seed=seed, cache_dir=cache_dir)

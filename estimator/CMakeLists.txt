@@ -1,7 +1,7 @@
 # The DCM estimator: a C99 library built in double (dcm64) and single (dcm32) precision, its
 # C unit tests, and the CPython modules estimator._dcm64 / estimator._dcm32.
 
-set(DCM_SOURCES c/dcm.c c/dcm_rotation.c)
+set(DCM_SOURCES c/dcm.c c/dcm_iron.c c/dcm_rotation.c)
 set(DCM_WARNINGS -Wall -Wextra -pedantic -Werror)
 
 find_library(DCM_LIBM m)

@@ -101,9 +101,11 @@ class DcmConfig:
     # (0: heading only, as without GPS).
     gps_heading_ratio: float = 1.0
     gps_mag_vector_ratio: float = 0.5
-    # Magnetometer hard-iron offset from the constancy of the field's magnitude as the body
-    # turns: fraction of the mismatch corrected per pair of readings (0 disables).
-    mag_offset_gain_ratio: float = 0.5
+    # Online iron learner: hard and (symmetric) soft iron from pairs of readings at least
+    # mag_iron_min_turn_rad apart by the gyro and the rotation between them; a pair's weight
+    # fades over mag_iron_memory_s (0 turns the learner off).
+    mag_iron_memory_s: float = 120.0
+    mag_iron_min_turn_rad: float = 0.35
     # Complementary filter of velocity and position (gains per second of fix interval).
     gps_vel_gain_per_s: float = 1.0
     gps_pos_gain_per_s: float = 0.5
@@ -166,6 +168,7 @@ class DcmConfig:
             "accel_offset_ki_per_s",
             "accel_offset_limit_m_s2",
             "gravity_filter_time_s",
+            "mag_iron_memory_s",
         )
         positive = (
             "gravity_m_s2",
@@ -204,13 +207,14 @@ class DcmConfig:
                 f"({self.accel_trust_full_m_s2!r}), got {self.accel_trust_zero_m_s2!r}"
             )
 
+        if not 0 < self.mag_iron_min_turn_rad < math.pi:
+            raise ValueError(f"DcmConfig.mag_iron_min_turn_rad must be within 0..pi (exclusive), got {self.mag_iron_min_turn_rad!r}")
         if self.gps_delay_s > 0.6:
             raise ValueError(f"DcmConfig.gps_delay_s must be <= 0.6 (the state history), got {self.gps_delay_s!r}")
         for name in (
             "gps_gravity_trust_ratio",
             "gps_heading_ratio",
             "gps_mag_vector_ratio",
-            "mag_offset_gain_ratio",
         ):
             if not 0 <= getattr(self, name) <= 1:
                 raise ValueError(f"DcmConfig.{name} must be within 0..1, got {getattr(self, name)!r}")

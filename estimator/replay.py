@@ -145,6 +145,7 @@ def replay(
     )
     counters = {k: v for k, v in diagnostics.items() if isinstance(v, int) and not isinstance(v, bool)}
     mag_offset = list(diagnostics["mag_offset_uT"]) if mag is not None else None
+    mag_soft_iron = np.reshape(diagnostics["mag_soft_iron"], (3, 3)).tolist() if mag is not None else None
     estimate = Estimate(
         t_s=imu_t.copy(),
         R_body_to_ned=out_R,
@@ -155,7 +156,7 @@ def replay(
         pos_ned_m=out_pos,
         accel_offset_m_s2=out_accel_offset,
         meta={"estimator": "dcm", "precision": precision, "config": config.as_dict(), "diagnostics": counters,
-              "mag_offset_uT": mag_offset},
+              "mag_offset_uT": mag_offset, "mag_soft_iron": mag_soft_iron},
     )
     if _trace:
         return estimate, {name: out_trace[:, i] for i, name in enumerate(_ALL_TRACE_NAMES)}

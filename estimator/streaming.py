@@ -61,8 +61,15 @@ class DcmEstimator:
 
     @property
     def mag_offset_uT(self) -> np.ndarray:
-        """Learnt magnetometer hard-iron offset, body axes (subtracted from the readings)."""
-        return np.array(self._core.mag_offset())
+        """Hard iron the online learner holds (uT): the centre of the readings as the
+        configured calibration leaves them."""
+        return np.array(self._core.mag_iron()[:3])
+
+    @property
+    def mag_soft_iron(self) -> np.ndarray:
+        """Soft-iron correction the online learner holds (3, 3): a reading m is used as
+        mag_soft_iron @ (m - mag_offset_uT)."""
+        return np.array(self._core.mag_iron()[3:]).reshape(3, 3)
 
     def set_forward_speed(self, speed_m_s: float | None) -> None:
         """Speed along body x (airspeed, or GPS ground speed) in m/s, or None for none: the

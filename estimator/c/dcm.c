@@ -1,5 +1,6 @@
 #include "dcm.h"
 
+#include "dcm_iron.h"
 #include "dcm_rotation.h"
 
 /* A vector shorter than this carries no direction worth following. */
@@ -53,7 +54,8 @@ dcm_settings dcm_settings_default(void)
     s.gps_gravity_trust_ratio = DCM_REAL(0.05);
     s.gps_heading_accel_m_s2 = DCM_REAL(1);
     s.gps_heading_ratio = DCM_REAL(1);
-    s.mag_offset_gain_ratio = DCM_REAL(0.5);
+    s.mag_iron_memory_s = DCM_REAL(120);
+    s.mag_iron_min_turn_rad = DCM_REAL(0.35);
     s.gps_mag_vector_ratio = DCM_REAL(0.5);
     s.gps_vel_gain_per_s = DCM_REAL(1);
     s.gps_pos_gain_per_s = DCM_REAL(0.5);
@@ -95,7 +97,8 @@ bool dcm_settings_valid(const dcm_settings *s)
         s->gps_pos_gate_m,         s->gps_vel_gate_m_s,          s->gps_gate_growth_m_s2,
         s->gps_reset_time_s,       s->baro_gain_per_s,           s->baro_offset_time_s,
         s->accel_offset_ki_per_s,  s->accel_offset_limit_m_s2,   s->gps_heading_ratio,
-        s->gps_mag_vector_ratio,   s->mag_offset_gain_ratio,     s->gravity_filter_time_s,
+        s->gps_mag_vector_ratio,   s->mag_iron_memory_s,         s->gravity_filter_time_s,
+        s->mag_iron_min_turn_rad,
     };
     if (!dcm_all_finite(fields, (int)(sizeof fields / sizeof fields[0])) || !dcm_all_finite(s->mag_hard_iron_uT, 3) ||
         !dcm_all_finite(&s->mag_soft_iron_matrix[0][0], 9)) {
@@ -128,7 +131,8 @@ bool dcm_settings_valid(const dcm_settings *s)
            s->gps_gate_growth_m_s2 >= 0 && s->gps_reset_time_s >= 0 && s->baro_gain_per_s >= 0 &&
            s->baro_offset_time_s > 0 && s->accel_offset_ki_per_s >= 0 && s->accel_offset_limit_m_s2 >= 0 &&
            s->gps_heading_ratio >= 0 && s->gps_heading_ratio <= 1 && s->gps_mag_vector_ratio >= 0 &&
-           s->gps_mag_vector_ratio <= 1 && s->mag_offset_gain_ratio >= 0 && s->mag_offset_gain_ratio <= 1 &&
+           s->gps_mag_vector_ratio <= 1 && s->mag_iron_memory_s >= 0 && s->mag_iron_min_turn_rad > 0 &&
+           s->mag_iron_min_turn_rad < DCM_REAL(3.14159265358979) &&
            s->gravity_filter_time_s >= 0;
 }
 
@@ -167,6 +171,7 @@ bool dcm_init(dcm_state *state, const dcm_settings *settings)
                                     ? DCM_REAL(-2)
                                     : dcm_cos(s->integral_error_limit_rad);
     state->accel_norm_ref_m_s2 = state->accel_norm_lp_m_s2 = s->gravity_m_s2;
+    dcm_iron_reset(&state->mag_iron);
     state->accel_dir_lp[2] = state->accel_dir_anchor[2] = DCM_REAL(1);
     begin_startup(state);
     return valid;
@@ -829,6 +834,7 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
         /* Nothing is known of the motion across a gap: find the references again quickly. */
         d->gap_count++;
         begin_startup(state);
+        dcm_iron_lose_anchor(&state->mag_iron);
         return;
     }
     dcm_real dt = (dcm_real)dt_s;
@@ -851,6 +857,8 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
     }
     pending[0] = pending[1] = pending[2] = DCM_REAL(0);
     dcm_rotate_body(state->R, dtheta);
+    dcm_real turn[3] = {rate[0] * dt, rate[1] * dt, rate[2] * dt};
+    dcm_iron_turn(&state->mag_iron, turn);
 
     /* Gain schedule: start-up raises both gains (ki by the square, keeping the damping);
      * fast spin raises kp and holds the integrator. */
@@ -1074,42 +1082,6 @@ static dcm_real mag_trust(dcm_state *state, dcm_real norm_uT, dcm_real down_uT, 
     return trust;
 }
 
-/* Hard-iron offset (Premerlani's offset cancellation): the field's magnitude does not change
- * as the body turns, so between two readings far enough apart in body axes, the offset moves
- * along their difference by the difference of their (offset-corrected) magnitudes. Needs no
- * attitude, only rotation; updated with trusted samples only. raw_uT: the reading as
- * calibrated by the settings, before this offset is taken off. */
-static void learn_mag_offset(dcm_state *state, const dcm_real raw_uT[3])
-{
-    const dcm_settings *s = &state->settings;
-    if (!(s->mag_offset_gain_ratio > DCM_REAL(0))) {
-        return;
-    }
-    if (!state->have_mag_anchor) {
-        for (int i = 0; i < 3; i++) {
-            state->mag_anchor_uT[i] = raw_uT[i];
-        }
-        state->have_mag_anchor = true;
-        return;
-    }
-    dcm_real m1[3], m2[3], diff[3];
-    for (int i = 0; i < 3; i++) {
-        m1[i] = state->mag_anchor_uT[i] - state->mag_offset_uT[i];
-        m2[i] = raw_uT[i] - state->mag_offset_uT[i];
-        diff[i] = m2[i] - m1[i];
-    }
-    dcm_real nd2 = dcm_dot3(diff, diff), n22 = dcm_dot3(m2, m2);
-    if (nd2 < DCM_REAL(0.0625) * n22) {
-        return; /* closer than 25% of the field: too close to tell an offset from noise */
-    }
-    dcm_real n1 = dcm_norm3(m1), n2 = dcm_sqrt(n22), nd = dcm_sqrt(nd2);
-    dcm_real k = s->mag_offset_gain_ratio * (n2 - n1) / nd;
-    for (int i = 0; i < 3; i++) {
-        state->mag_offset_uT[i] += k * diff[i];
-        state->mag_anchor_uT[i] = raw_uT[i];
-    }
-}
-
 void dcm_update_mag(dcm_state *state, double t_s, const dcm_real mag_raw_uT[3])
 {
     const dcm_settings *s = &state->settings;
@@ -1118,15 +1090,19 @@ void dcm_update_mag(dcm_state *state, double t_s, const dcm_real mag_raw_uT[3])
         d->rejected_mag_samples++;
         return;
     }
-    /* Calibration first (hard then soft iron), then the offset learnt online. */
+    /* Calibration first (hard then soft iron), then the iron learnt online, which learns from
+     * every reading: its own gate, not the field check below, tells a disturbance (an
+     * uncorrected iron fails that check by design). */
     dcm_real centred[3], calibrated[3], mag_uT[3];
     for (int i = 0; i < 3; i++) {
         centred[i] = mag_raw_uT[i] - s->mag_hard_iron_uT[i];
     }
     for (int i = 0; i < 3; i++) {
         calibrated[i] = dcm_dot3(s->mag_soft_iron_matrix[i], centred);
-        mag_uT[i] = calibrated[i] - state->mag_offset_uT[i];
     }
+    dcm_iron_observe(&state->mag_iron, t_s, calibrated, state->last_accel_m_s2, s->gravity_m_s2, s->mag_iron_memory_s,
+                     s->mag_iron_min_turn_rad);
+    dcm_iron_correct(&state->mag_iron, calibrated, mag_uT);
     if (dcm_dot3(mag_uT, mag_uT) <= TINY) {
         d->rejected_mag_samples++;
         return;
@@ -1173,9 +1149,6 @@ void dcm_update_mag(dcm_state *state, double t_s, const dcm_real mag_raw_uT[3])
     dcm_real down = dcm_dot3(state->R[2], mag_uT);
     dcm_real field_norm = dcm_sqrt(horizontal * horizontal + down * down);
     dcm_real trust = mag_trust(state, field_norm, down, dt);
-    if (trust > DCM_REAL(0)) {
-        learn_mag_offset(state, calibrated);
-    }
     if (!accept_heading(state, cos_error, trust, dt)) {
         trust = DCM_REAL(0);
         d->heading_rejections++;
@@ -1293,10 +1266,13 @@ void dcm_get_gyro_bias(const dcm_state *state, dcm_real gyro_bias_rad_s[3])
     }
 }
 
-void dcm_get_mag_offset(const dcm_state *state, dcm_real mag_offset_uT[3])
+void dcm_get_mag_iron(const dcm_state *state, dcm_real hard_iron_uT[3], dcm_real *soft_iron)
 {
-    for (int i = 0; i < 3; i++) {
-        mag_offset_uT[i] = state->mag_offset_uT[i];
+    if (hard_iron_uT) {
+        dcm_iron_hard_iron(&state->mag_iron, hard_iron_uT);
+    }
+    if (soft_iron) {
+        dcm_iron_soft_iron(&state->mag_iron, soft_iron);
     }
 }
 
@@ -1322,6 +1298,8 @@ dcm_diagnostics dcm_get_diagnostics(const dcm_state *state)
     /* The error angles are kept as sine and cosine, rates and noise squared, and only turned
      * into angles and magnitudes here. */
     dcm_diagnostics d = state->diag;
+    d.mag_iron_pairs = state->mag_iron.pairs;
+    d.mag_iron_rejected_pairs = state->mag_iron.rejected_pairs;
     d.spin_rate_rad_s = dcm_sqrt(state->spin2_rad2_s2);
     d.turn_rate_rad_s = dcm_norm3(state->turn_rate_lp_rad_s);
     d.accel_noise_m_s2 = dcm_sqrt(state->accel_noise_lp_m2_s4);

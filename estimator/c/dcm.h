@@ -151,13 +151,15 @@ typedef struct {
      * error leaks into that heading times the dip's tangent, with a sign that turns with
      * the turn. 0: heading only, as without GPS. */
     dcm_real gps_mag_vector_ratio;       /* 0.5 (1 for a calibrated magnetometer) */
-    /* Magnetometer hard-iron offset, learnt from the constancy of the field's magnitude as
-     * the body turns (Premerlani's offset cancellation): fraction of the magnitude mismatch
-     * corrected per pair of readings 25% of the field apart. 0 disables. */
-    dcm_real mag_offset_gain_ratio;      /* 0.5 */
+    /* Online iron learner (dcm_iron.c): hard iron and a symmetric soft iron, from pairs of
+     * readings at least mag_iron_min_turn_rad apart (by the gyro) and the rotation between
+     * them. A pair's weight fades over mag_iron_memory_s, so a changed payload is learnt
+     * again; 0 turns the learner off. */
+    dcm_real mag_iron_memory_s;          /* 120 */
+    dcm_real mag_iron_min_turn_rad;      /* 0.35 (20 deg) */
     /* Magnetometer calibration from an all-orientation recording (bench calibrate): each
      * reading m becomes mag_soft_iron_matrix (m - mag_hard_iron_uT) before anything else sees it;
-     * the online offset above then learns only what remains (a changed payload, drift). */
+     * the online learner above then learns only what remains (a changed payload, drift). */
     dcm_real mag_hard_iron_uT[3];        /* 0, 0, 0 */
     dcm_real mag_soft_iron_matrix[3][3];        /* identity; must have a positive determinant */
     /* Complementary filter of velocity and position, gains per second of fix interval:
@@ -223,6 +225,8 @@ typedef struct {
     uint32_t heading_rejections;      /* mag samples rejected by angle */
     uint32_t mag_disturbed_count;     /* mag samples distrusted for magnitude or dip */
     uint32_t recoveries;              /* rejections ended by recovery (both refs, and mag field) */
+    uint32_t mag_iron_pairs;          /* reading pairs the iron learner used */
+    uint32_t mag_iron_rejected_pairs; /* pairs the accelerometer or a field changing between the readings refuted */
     uint32_t startups;                /* start-up phases begun (init, rebuild, gap) */
     /* GPS and barometer aiding. */
     dcm_real gps_tilt_weight;         /* weight of the last GPS tilt correction, 0..1 */
@@ -245,6 +249,29 @@ typedef struct {
     dcm_real vel_ned_m_s[3];
     dcm_real pos_ned_m[3];
 } dcm_history_entry;
+
+#define DCM_IRON_UNKNOWNS 8
+/* The online iron learner's state (dcm_iron.c). */
+typedef struct {
+    dcm_real info[DCM_IRON_UNKNOWNS][DCM_IRON_UNKNOWNS]; /* least-squares information, fading */
+    dcm_real rhs[DCM_IRON_UNKNOWNS];
+    dcm_real solution[DCM_IRON_UNKNOWNS]; /* D (xx, yy, xy, xz, yz; zz = -xx - yy), c / scale */
+    dcm_real matrix[3][3];            /* I + D */
+    dcm_real offset_uT[3];            /* c: a reading m is corrected to matrix m - offset */
+    dcm_real anchor_uT[3];            /* the earlier reading of the pair being gathered */
+    dcm_real anchor_f_m_s2[3];        /* the specific force then */
+    dcm_real turned[3][3];            /* body rotation since it: R_now = R_anchor turned */
+    dcm_real turned_rad;              /* its angle */
+    dcm_real pending_turn_rad[3];     /* gyro rotation since the last reading, not yet in turned */
+    dcm_real scale_uT;                /* |first anchor|: the unknowns' scale */
+    dcm_real residual_ms;             /* recent pair residuals' mean square (scaled) */
+    double anchor_t_s;
+    double solved_t_s;                /* when the correction was last solved for */
+    bool solved;
+    bool have_anchor;
+    bool soft_applied;                /* the turns spanned every axis: soft iron learnt too */
+    uint32_t pairs, rejected_pairs;
+} dcm_iron;
 
 /* Estimator state. Owned by the caller; fields are private by convention, use the getters. */
 typedef struct {
@@ -316,9 +343,7 @@ typedef struct {
     dcm_real gps_heading_active;      /* GPS heading weight */
     dcm_real baro_offset_m;           /* baro altitude minus altitude (from GPS, or the first sample) */
     dcm_real baro_alt_m;              /* last baro altitude */
-    dcm_real mag_offset_uT[3];        /* learnt hard-iron offset, body axes */
-    dcm_real mag_anchor_uT[3];        /* earlier raw reading the next one is compared with */
-    bool have_mag_anchor;
+    dcm_iron mag_iron;                /* online hard and soft iron */
     bool have_nav, have_prev_gps, have_rejected_gps, have_baro, have_baro_offset_from_gps;
     dcm_diagnostics diag;
 } dcm_state;
@@ -376,9 +401,10 @@ void dcm_get_euler(const dcm_state *state, dcm_real rpy_rad[3]);
 void dcm_get_outputs(const dcm_state *state, dcm_real *R_body_to_ned, dcm_real q_wxyz[4], dcm_real rpy_rad[3],
                      dcm_real gyro_bias_rad_s[3]);
 void dcm_get_gyro_bias(const dcm_state *state, dcm_real gyro_bias_rad_s[3]);
-/* Learnt magnetometer hard-iron offset (uT, body axes), subtracted from the readings after
- * the settings' calibration. */
-void dcm_get_mag_offset(const dcm_state *state, dcm_real mag_offset_uT[3]);
+/* The online learner's magnetometer hard iron (uT: the centre of the readings as the
+ * settings' calibration leaves them) and soft-iron correction (9 values, row-major): a
+ * reading m is used as soft (m - hard). */
+void dcm_get_mag_iron(const dcm_state *state, dcm_real hard_iron_uT[3], dcm_real *soft_iron);
 dcm_diagnostics dcm_get_diagnostics(const dcm_state *state);
 
 /* One GPS fix, available at t_avail_s (the IMU having reached it), measured gps_delay_s

@@ -48,7 +48,8 @@ static const field SETTINGS_FIELDS[] = {
     SETTING(gps_pos_gate_m), SETTING(gps_vel_gate_m_s), SETTING(gps_gate_growth_m_s2),
     SETTING(gps_reset_time_s), SETTING(baro_gain_per_s), SETTING(baro_offset_time_s),
     SETTING(accel_offset_ki_per_s), SETTING(accel_offset_limit_m_s2), SETTING(gps_heading_ratio),
-    SETTING(gps_mag_vector_ratio), SETTING(mag_offset_gain_ratio), SETTING(gravity_filter_time_s),
+    SETTING(gps_mag_vector_ratio), SETTING(mag_iron_memory_s), SETTING(gravity_filter_time_s),
+    SETTING(mag_iron_min_turn_rad),
 };
 #define N_SETTINGS (sizeof SETTINGS_FIELDS / sizeof SETTINGS_FIELDS[0])
 
@@ -210,7 +211,7 @@ static PyObject *diagnostics_to_dict(const dcm_diagnostics *d)
         COUNT(rejected_imu_samples) || COUNT(rejected_mag_samples) || COUNT(nonpositive_dt_count) ||
         COUNT(gap_count) || COUNT(renorm_exact_count) || COUNT(rebuild_count) || COUNT(heading_resets) ||
         COUNT(bias_clamped_count) || COUNT(gravity_rejections) || COUNT(heading_rejections) ||
-        COUNT(mag_disturbed_count) || COUNT(recoveries) || COUNT(startups) || REAL(gps_tilt_weight) ||
+        COUNT(mag_disturbed_count) || COUNT(recoveries) || COUNT(startups) || COUNT(mag_iron_pairs) || COUNT(mag_iron_rejected_pairs) || REAL(gps_tilt_weight) ||
         REAL(gps_tilt_error_rad) || REAL(gps_heading_weight) || REAL(gps_pos_innovation_m) ||
         REAL(gps_vel_innovation_m_s) || REAL(dead_reckoning_s) || COUNT(gps_updates) || COUNT(rejected_gps_samples) ||
         COUNT(gps_innovation_rejections) || COUNT(gps_resets) || COUNT(baro_updates) || COUNT(rejected_baro_samples)) {
@@ -320,11 +321,11 @@ static PyObject *Estimator_navigation(EstimatorObject *self, PyObject *Py_UNUSED
     return real_tuple(v, 9);
 }
 
-static PyObject *Estimator_mag_offset(EstimatorObject *self, PyObject *Py_UNUSED(ignored))
+static PyObject *Estimator_mag_iron(EstimatorObject *self, PyObject *Py_UNUSED(ignored))
 {
-    dcm_real o[3];
-    dcm_get_mag_offset(&self->state, o);
-    return real_tuple(o, 3);
+    dcm_real v[12];
+    dcm_get_mag_iron(&self->state, &v[0], &v[3]);
+    return real_tuple(v, 12);
 }
 
 static PyObject *Estimator_dcm(EstimatorObject *self, PyObject *Py_UNUSED(ignored))
@@ -373,7 +374,8 @@ static PyMethodDef Estimator_methods[] = {
     {"update_baro", (PyCFunction)Estimator_update_baro, METH_VARARGS, "update_baro(t_s, pressure_pa)"},
     {"navigation", (PyCFunction)Estimator_navigation, METH_NOARGS,
      "velocity NED (3), position NED (3), accelerometer offset (3) as 9 floats"},
-    {"mag_offset", (PyCFunction)Estimator_mag_offset, METH_NOARGS, "learnt magnetometer offset, uT, body axes"},
+    {"mag_iron", (PyCFunction)Estimator_mag_iron, METH_NOARGS,
+     "learnt magnetometer hard iron (3, uT) and soft-iron correction (9, row-major)"},
     {"dcm", (PyCFunction)Estimator_dcm, METH_NOARGS, "R_body_to_ned as 9 floats, row-major"},
     {"quaternion", (PyCFunction)Estimator_quaternion, METH_NOARGS, "q_wxyz"},
     {"euler", (PyCFunction)Estimator_euler, METH_NOARGS, "roll, pitch, yaw (ZYX) in rad"},
@@ -626,10 +628,10 @@ static PyObject *replay(PyObject *Py_UNUSED(module), PyObject *args, PyObject *k
     release_all(&b);
     dcm_diagnostics d = dcm_get_diagnostics(&state);
     PyObject *dict = diagnostics_to_dict(&d);
-    /* the hard-iron offset learnt online by the end, for scoring against the injected one */
-    dcm_real offset[3];
-    dcm_get_mag_offset(&state, offset);
-    if (dict && put(dict, "mag_offset_uT", real_tuple(offset, 3)) < 0) {
+    /* the iron learnt online by the end, for scoring against the injected one */
+    dcm_real hard[3], soft[9];
+    dcm_get_mag_iron(&state, hard, soft);
+    if (dict && (put(dict, "mag_offset_uT", real_tuple(hard, 3)) < 0 || put(dict, "mag_soft_iron", real_tuple(soft, 9)) < 0)) {
         Py_CLEAR(dict);
     }
     return dict;

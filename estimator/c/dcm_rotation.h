@@ -14,12 +14,14 @@
 #define dcm_sin sinf
 #define dcm_cos cosf
 #define dcm_atan2 atan2f
+#define dcm_acos acosf
 #define dcm_fabs fabsf
 #else
 #define dcm_sqrt sqrt
 #define dcm_sin sin
 #define dcm_cos cos
 #define dcm_atan2 atan2
+#define dcm_acos acos
 #define dcm_fabs fabs
 #endif
 

@@ -40,7 +40,8 @@ def test_calibration_from_the_rig_cuts_the_heading_error_of_a_quadrotor_flight(q
     before = _heading_rms_deg(quad_truth, meas, "dcm")
     after = _heading_rms_deg(quad_truth, meas, f"dcm:mag_calibration={calibration_file}")
     # uncalibrated, 25 uT of hard iron against a 21 uT horizontal field swings the compass by
-    # tens of degrees as the quadrotor yaws (measured 20.4 deg RMS; 20-27 over seeds 5-7)
+    # tens of degrees as the quadrotor yaws, until the online learner has the horizontal
+    # offset from the first yaw spin, 20 s in (measured 23.2 deg RMS; 23-27 over seeds 5-7)
     assert before > 15.0
     # calibrated, what is left is the estimator's own error through the yaw spins (measured
     # 4.6 deg; 3.3-4.6 over seeds 5-7; quadrotor-path's unit, with the profile's few uT of
@@ -55,24 +56,19 @@ def _online_error_ratio(meas, config) -> float:
     return float(np.linalg.norm(h_uT[-1] - injected) / np.linalg.norm(meas.meta["earth_field_ned_uT"]))
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "measured 22 % of the field here, 4.6-32 % after 60 s over rig-tumble.toml seeds 11-16 "
-    "(benchmarks/mag_calibration.py): the core learns the offset only from readings its field "
-    "check trusts (|m| within 5 % of the learnt magnitude), which an uncorrected 25 uT offset "
-    "rarely leaves, and an offset alone cannot absorb 10 % soft iron (7 % with the check off; "
-    "0.6 % with the check off and the batch soft iron loaded)"
-))
 def test_online_cancellation_within_2_percent_of_the_field_after_tumbling(tumble_measurements):
     """The target for the online learner alone (no calibration loaded), on the
-    fixture's 58 s of tumbling (2 s at rest first)."""
+    fixture's 58 s of tumbling (2 s at rest first): within 2 % of the field (the issue's
+    target; measured 0.1-0.7 % after 60 s over rig-tumble.toml seeds 11-16)."""
     config = estimator.DcmConfig(mag_declination_rad=tumble_measurements.meta["mag_declination_rad"])
     assert _online_error_ratio(tumble_measurements, config) < 0.02
 
 
 def test_online_learner_keeps_a_batch_calibration(tumble_measurements):
-    """With the batch calibration loaded the field's magnitude is constant but for noise, so
+    """With the batch calibration loaded the readings are a rotated field but for noise, so
     the learner has nothing to correct and must not wander off."""
     base = estimator.DcmConfig(mag_declination_rad=tumble_measurements.meta["mag_declination_rad"])
     config = calibrate_measurements(tumble_measurements).configure(base)
-    # measured 0.15 %: pair updates of 0.2 uT noise at gain 0.5; the batch fit's own target is 1 %
+    # measured 0.63 % (0.3 uT: the gyro's scale and offset errors over the pairs' turns);
+    # the batch fit's own target is 1 %
     assert _online_error_ratio(tumble_measurements, config) < 0.01

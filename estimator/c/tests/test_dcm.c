@@ -424,7 +424,7 @@ static void test_mag_calibration_applied(void)
     double heading_deg[2];
     for (int calibrated = 0; calibrated < 2; calibrated++) {
         dcm_settings s = dcm_settings_default();
-        s.mag_offset_gain_ratio = 0; /* the settings' calibration alone */
+        s.mag_iron_memory_s = 0; /* the settings' calibration alone */
         for (int i = 0; calibrated && i < 3; i++) {
             s.mag_hard_iron_uT[i] = (dcm_real)h[i];
             for (int j = 0; j < 3; j++) {
@@ -482,6 +482,122 @@ static void test_lost_attitude_rejected_then_recovered(void)
     /* 10 s of evidence (plus the 1 s filter), then start-up's convergence (seconds): at 100 s,
      * 70 s after the clip, only rounding and the filters' tails are left. */
     CHECK(err_end < 0.5, "attitude error %.3g deg 70 s after the clip", err_end);
+    /* The clip is a turn the body did not make: the online iron learner must not take the
+     * unturned field for iron. The accelerometer, unturned too, refutes every such pair. */
+    dcm_real h[3];
+    dcm_get_mag_iron(&st, h, NULL);
+    CHECK(d.mag_iron_pairs == 0 && d.mag_iron_rejected_pairs > 0, "%u pairs of the clip used, %u rejected",
+          (unsigned)d.mag_iron_pairs, (unsigned)d.mag_iron_rejected_pairs);
+    CHECK(h[0] == 0 && h[1] == 0 && h[2] == 0, "offset (%.3g, %.3g, %.3g) learnt from a clipped gyro", h[0], h[1], h[2]);
+}
+
+/* The online iron learner on a noise-free tumble: the body turns at 60 deg/s about an axis
+ * drawn anew every 2 s; the magnetometer (50 Hz) reads W b + h, h about half the field and W
+ * symmetric with 10 % scale and off-axis terms. The learner must find both. */
+static const double TUMBLE_W[3][3] = {{1.10, 0.05, -0.03}, {0.05, 0.92, 0.04}, {-0.03, 0.04, 1.06}};
+static const double TUMBLE_H[3] = {21.0, -13.0, 8.0};
+
+static void distorted_field(dcm_real R[3][3], const double field_ned_uT[3], const double W[3][3], const double h[3],
+                            dcm_real m[3])
+{
+    dcm_real b[3];
+    body_field(R, field_ned_uT, b);
+    for (int i = 0; i < 3; i++) {
+        m[i] = (dcm_real)(W[i][0] * b[0] + W[i][1] * b[1] + W[i][2] * b[2] + h[i]);
+    }
+}
+
+/* Relative Frobenius distance of the learnt soft-iron correction from W^-1, both scaled to
+ * trace 3 (the field's scale is free). */
+static double soft_iron_error(const dcm_real learnt[9], const double W[3][3])
+{
+    double a = W[0][0], b = W[0][1], c = W[0][2], d = W[1][1], e = W[1][2], f = W[2][2];
+    double det = a * (d * f - e * e) - b * (b * f - c * e) + c * (b * e - c * d);
+    double inv[3][3] = {{(d * f - e * e) / det, (c * e - b * f) / det, (b * e - c * d) / det},
+                        {(c * e - b * f) / det, (a * f - c * c) / det, (b * c - a * e) / det},
+                        {(b * e - c * d) / det, (b * c - a * e) / det, (a * d - b * b) / det}};
+    double tr_inv = inv[0][0] + inv[1][1] + inv[2][2];
+    double tr = (double)learnt[0] + (double)learnt[4] + (double)learnt[8];
+    double num = 0.0, den = 0.0;
+    for (int i = 0; i < 3; i++) {
+        for (int j = 0; j < 3; j++) {
+            double want = 3.0 * inv[i][j] / tr_inv, got = 3.0 * (double)learnt[3 * i + j] / tr;
+            num += (got - want) * (got - want);
+            den += want * want;
+        }
+    }
+    return sqrt(num / den);
+}
+
+static void test_iron_learnt_from_tumbling(void)
+{
+    const double field_ned_uT[3] = {20.0, 0.0, 45.0};
+    double field = sqrt(20.0 * 20.0 + 45.0 * 45.0);
+    dcm_real truth[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}, f[3], m[3], rate[3] = {0, 0, 0};
+    dcm_state st;
+    dcm_init(&st, NULL);
+    uint64_t seed = 7;
+    const double dt = 1.0 / 200.0;
+    for (int k = 0; k <= 200 * 60; k++) {
+        if (k % 400 == 0) { /* a new axis every 2 s */
+            double axis[3] = {uniform(&seed), uniform(&seed), uniform(&seed)};
+            double n = sqrt(axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]);
+            for (int i = 0; i < 3; i++) {
+                rate[i] = (dcm_real)(60 * DEG * axis[i] / n);
+            }
+        }
+        rest_accel(truth, f);
+        dcm_update_imu(&st, k * dt, rate, f);
+        if (k % 4 == 0) {
+            distorted_field(truth, field_ned_uT, TUMBLE_W, TUMBLE_H, m);
+            dcm_update_mag(&st, k * dt, m);
+        }
+        dcm_real step[3] = {rate[0] * (dcm_real)dt, rate[1] * (dcm_real)dt, rate[2] * (dcm_real)dt};
+        dcm_rotate_body(truth, step);
+    }
+    dcm_real h[3], soft[9];
+    dcm_get_mag_iron(&st, h, soft);
+    double dh = sqrt(pow(h[0] - TUMBLE_H[0], 2) + pow(h[1] - TUMBLE_H[1], 2) + pow(h[2] - TUMBLE_H[2], 2));
+    dcm_diagnostics d = dcm_get_diagnostics(&st);
+    /* Noise-free readings: what is left is the summed gyro turn (0.3 deg at most per fold)
+     * and the prior's pull, well under the 1 % targets in either precision. */
+    CHECK(dh < 0.005 * field, "hard iron off by %.3g uT (%.2f %% of the field) after 60 s, %u pairs", dh,
+          100 * dh / field, (unsigned)d.mag_iron_pairs);
+    double se = soft_iron_error(soft, TUMBLE_W);
+    CHECK(se < 0.005, "soft iron off by %.2f %% (relative Frobenius)", 100 * se);
+    CHECK(d.mag_iron_rejected_pairs * 20 < d.mag_iron_pairs, "%u of %u pairs rejected on clean data",
+          (unsigned)d.mag_iron_rejected_pairs, (unsigned)d.mag_iron_pairs);
+}
+
+/* Turning about one axis only (yawing while level, as an aircraft circles), the readings lie
+ * on a circle: the offset across the axis is learnt, the one along it and the soft iron are
+ * left alone rather than fitted to nothing. */
+static void test_iron_along_a_single_turn_axis_left_alone(void)
+{
+    const double field_ned_uT[3] = {20.0, 0.0, 45.0};
+    const double I[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
+    const double h_true[3] = {6.0, -4.0, 5.0};
+    dcm_real truth[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}, f[3], m[3], rate[3] = {0, 0, (dcm_real)(30 * DEG)};
+    dcm_state st;
+    dcm_init(&st, NULL);
+    const double dt = 1.0 / 200.0;
+    for (int k = 0; k <= 200 * 60; k++) {
+        rest_accel(truth, f);
+        dcm_update_imu(&st, k * dt, rate, f);
+        if (k % 4 == 0) {
+            distorted_field(truth, field_ned_uT, I, h_true, m);
+            dcm_update_mag(&st, k * dt, m);
+        }
+        dcm_real step[3] = {0, 0, rate[2] * (dcm_real)dt};
+        dcm_rotate_body(truth, step);
+    }
+    dcm_real h[3], soft[9];
+    dcm_get_mag_iron(&st, h, soft);
+    /* exact data: across the axis to rounding and the prior's pull (1e-3 of the field) */
+    CHECK(fabs(h[0] - h_true[0]) < 0.05 && fabs(h[1] - h_true[1]) < 0.05, "offset across the axis (%.3f, %.3f), true (6, -4)",
+          h[0], h[1]);
+    CHECK(h[2] == 0, "offset along the turn axis %.3g learnt from no information", h[2]);
+    CHECK(soft[0] == 1 && soft[1] == 0 && soft[4] == 1 && soft[8] == 1, "soft iron learnt from a single axis");
 }
 
 int main(void)
@@ -501,6 +617,8 @@ int main(void)
     test_baro_altitude();
     test_mag_calibration_applied();
     test_lost_attitude_rejected_then_recovered();
+    test_iron_learnt_from_tumbling();
+    test_iron_along_a_single_turn_axis_left_alone();
     printf("%s precision: %d failure(s)\n", PRECISION_NAME, failures);
     return failures ? 1 : 0;
 }
