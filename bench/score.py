@@ -23,7 +23,9 @@ STATISTICS = ("rms", "p95", "max")
 ATTITUDE_SCORES = tuple(f"{part}_{stat}_deg" for part in ATTITUDE_PARTS for stat in STATISTICS)
 CONVERGED_DEG = 5.0  # total error below which an estimate counts as converged
 NAVIGATION_SCORES = ("pos_horizontal_rms_m", "pos_vertical_rms_m", "vel_horizontal_rms_m_s", "vel_vertical_rms_m_s")
-OFFSET_SCORES = ("accel_offset_error_end_m_s2", "accel_offset_error_end_ratio", "mag_offset_error_end_ratio")
+OFFSET_SCORES = (
+    "accel_offset_error_end_m_s2", "accel_offset_error_end_ratio", "mag_offset_error_end_ratio", "mag_soft_iron_error_end_ratio",
+)
 SCORE_NAMES = ATTITUDE_SCORES + ("convergence_time_s", "gyro_bias_error_end_deg_s") + NAVIGATION_SCORES + OFFSET_SCORES
 PHASE_SCORES = ATTITUDE_SCORES  # what is scored per phase: "phases.<name>.<score>"
 
@@ -125,9 +127,10 @@ def _tail_mean(x: np.ndarray) -> np.ndarray:
 
 
 def _offset_errors(measurements: Measurements, estimate: Estimate) -> dict[str, float]:
-    """The accelerometer offset and the hard-iron offset the estimator ended with against
-    the injected ones (where both are known): the error's magnitude, and as a ratio of the
-    injected offset (accelerometer) or of the Earth's field (hard iron)."""
+    """The accelerometer offset, hard and soft iron the estimator ended with against the
+    injected ones (where both are known): the error's magnitude, and as a ratio of the
+    injected offset (accelerometer), of the Earth's field (hard iron) or of the correction
+    (soft iron, relative Frobenius)."""
     out: dict[str, float] = {}
     injected = measurements.injected_accel_bias_m_s2
     est = estimate.accel_offset_m_s2
@@ -146,6 +149,16 @@ def _offset_errors(measurements: Measurements, estimate: Estimate) -> dict[str, 
         config = estimator.DcmConfig(**estimate.meta.get("config", {}))
         centre = config.sensor_axes_hard_iron_uT(learnt)
         out["mag_offset_error_end_ratio"] = float(np.linalg.norm(centre - _tail_mean(injected)) / np.linalg.norm(field))
+    soft = estimate.meta.get("mag_soft_iron")
+    injected_soft = measurements.meta.get("injected", {}).get("mag_soft_iron")
+    if soft is not None and injected_soft is not None:
+        # the whole correction, the online one behind the configured one, against the injected
+        # distortion's inverse; both to trace 3, as the field's scale is free
+        config = estimator.DcmConfig(**estimate.meta.get("config", {}))
+        total = np.asarray(soft, dtype=float) @ np.reshape(config.mag_soft_iron_matrix, (3, 3))
+        want = np.linalg.inv(np.asarray(injected_soft, dtype=float))
+        total, want = 3 * total / np.trace(total), 3 * want / np.trace(want)
+        out["mag_soft_iron_error_end_ratio"] = float(np.linalg.norm(total - want) / np.linalg.norm(want))
     return out
 
 

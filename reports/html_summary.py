@@ -40,6 +40,7 @@ TABLE_SCORES = (
     ("pos_horizontal_rms_m", "pos. RMS (m)"),
     ("accel_offset_error_end_m_s2", "accel offset err (m/s^2)"),
     ("mag_offset_error_end_ratio", "hard-iron err (of field)"),
+    ("mag_soft_iron_error_end_ratio", "soft-iron err"),
 )
 _COLORS = ("#2878e6", "#dc3c3c", "#f5961e", "#9650c8", "#8c5a32", "#787878", "#1aa39a", "#c8328c")
 

@@ -28,6 +28,8 @@ def run_summary(name: str, description: str, provenance: str, runs: list[tuple[s
             extras.append(f"accelerometer offset error {v['accel_offset_error_end_m_s2']:.3f} m/s^2")
         if "mag_offset_error_end_ratio" in v:
             extras.append(f"hard-iron error {100 * v['mag_offset_error_end_ratio']:.1f} % of the field")
+        if "mag_soft_iron_error_end_ratio" in v:
+            extras.append(f"soft-iron error {100 * v['mag_soft_iron_error_end_ratio']:.1f} %")
         lines.append(f"  {'':<{width}}  " + "; ".join(extras))
     return "\n".join(lines)
 

@@ -114,3 +114,30 @@ def test_learnt_offsets_are_scored_against_the_injected_ones():
     assert off["accel_offset_error_end_m_s2"] == pytest.approx(0.1)
     assert off["accel_offset_error_end_ratio"] == pytest.approx(0.1 / np.linalg.norm(injected_accel[-1]), rel=0.05)
     assert off["mag_offset_error_end_ratio"] == pytest.approx(0.05)
+
+
+def test_learnt_soft_iron_is_scored_against_the_injected_one():
+    """The online soft iron, behind a loaded calibration, against the inverse of the injected
+    distortion: the exact correction gives 0 whatever its scale; 1 % more gain on x gives
+    about 1 % (relative Frobenius, both at trace 3)."""
+    import sensors
+    from bench.score import _offset_errors
+    from contracts import Estimate
+    from sensors.selftest import static_truth
+
+    meas = sensors.simulate(static_truth(5.0, 200.0), "consumer", 3)
+    n = len(meas.imu_t_s)
+    W = np.asarray(meas.meta["injected"]["mag_soft_iron"])
+    S = np.array([[1.1, 0.02, 0.0], [0.02, 0.95, 0.0], [0.0, 0.0, 1.0]])  # the loaded calibration
+    online = 1.3 * np.linalg.inv(W) @ np.linalg.inv(S)  # exact, at another scale
+
+    def ratio(soft):
+        est = Estimate(t_s=meas.imu_t_s, R_body_to_ned=np.tile(np.eye(3), (n, 1, 1)), q_wxyz=np.tile([1.0, 0, 0, 0], (n, 1)),
+                       euler_rpy_rad=np.zeros((n, 3)),
+                       meta={"mag_soft_iron": soft.tolist(), "config": {"mag_soft_iron_matrix": list(S.ravel())}})
+        return _offset_errors(meas, est)["mag_soft_iron_error_end_ratio"]
+
+    assert ratio(online) < 1e-12
+    # a 1 % gain on one of three near-unit axes: |0.01 e_x e_x^T| / |I| = 0.01 / sqrt(3), less
+    # what the trace normalisation takes back
+    assert ratio(np.diag([1.01, 1.0, 1.0]) @ online) == pytest.approx(0.01 * np.sqrt(2 / 3) / np.sqrt(3), rel=0.1)
