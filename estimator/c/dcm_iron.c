@@ -13,9 +13,11 @@
  *
  *     (I + D) m2 - c = dR ((I + D) m1 - c),
  *
- * linear in the 8 unknowns (5 of D, 3 of c). Each pair adds its three equations to a
- * least-squares system whose old pairs fade over memory_s; a small prior keeps what the
- * motion never excites (the level axis of a vehicle that only yaws) at no correction.
+ * linear in the 8 unknowns (5 of D, 3 of c), and Premerlani's |(I + D) m2 - c| =
+ * |(I + D) m1 - c| beside it. Each pair adds its four equations to a least-squares system
+ * whose old pairs fade over memory_s. What the motion has not excited (the offset along the
+ * axis of a vehicle that only yaws, the soft iron unless it has turned about every axis) is
+ * left at no correction, and a prior holds the rest where the data say little.
  */
 #include "dcm_iron.h"
 
@@ -321,25 +323,25 @@ static bool accelerometer_agrees(const dcm_iron *iron, const dcm_real f_m_s2[3],
     return dcm_dot3(e, e) <= allowed * allowed;
 }
 
-bool dcm_iron_observe(dcm_iron *iron, double t_s, const dcm_real m_uT[3], const dcm_real f_m_s2[3], dcm_real gravity_m_s2,
+void dcm_iron_observe(dcm_iron *iron, double t_s, const dcm_real m_uT[3], const dcm_real f_m_s2[3], dcm_real gravity_m_s2,
                       dcm_real memory_s, dcm_real min_turn_rad)
 {
     if (!(memory_s > DCM_REAL(0))) {
-        return false;
+        return;
     }
     double span_s = t_s - iron->anchor_t_s;
     if (!iron->have_anchor || !(span_s > 0.0) || span_s > MAX_PAIR_S) {
         set_anchor(iron, t_s, m_uT, f_m_s2);
-        return false;
+        return;
     }
     /* The gyro's turn since the last fold is summed as a vector (exact for a fixed axis, off
-     * by at most half its square otherwise, 0.3 deg at FOLD_RAD) and folded into the pair's rotation only once
-     * it is FOLD_RAD long or could complete the pair: the turned angle can grow by no more
-     * than its length. Most readings then cost a dot product. */
+     * by at most half its square otherwise: 0.3 deg at FOLD_RAD) and folded into the pair's
+     * rotation only once it is FOLD_RAD long or could complete the pair, as the turned angle
+     * grows by no more than its length. Most readings then cost a dot product. */
     const dcm_real *p = iron->pending_turn_rad;
     dcm_real pending2 = dcm_dot3(p, p), short_of = min_turn_rad - iron->turned_rad;
     if (pending2 < FOLD_RAD * FOLD_RAD && short_of > DCM_REAL(0) && pending2 < short_of * short_of) {
-        return false;
+        return;
     }
     dcm_rotate_body(iron->turned, p);
     iron->pending_turn_rad[0] = iron->pending_turn_rad[1] = iron->pending_turn_rad[2] = DCM_REAL(0);
@@ -347,12 +349,12 @@ bool dcm_iron_observe(dcm_iron *iron, double t_s, const dcm_real m_uT[3], const 
     cos_turn = cos_turn > DCM_REAL(1) ? DCM_REAL(1) : cos_turn < DCM_REAL(-1) ? DCM_REAL(-1) : cos_turn;
     iron->turned_rad = dcm_acos(cos_turn);
     if (iron->turned_rad < min_turn_rad) {
-        return false; /* not turned far enough yet to tell iron from noise */
+        return; /* not turned far enough yet to tell iron from noise */
     }
     if (!accelerometer_agrees(iron, f_m_s2, gravity_m_s2, cos_turn)) {
         set_anchor(iron, t_s, m_uT, f_m_s2);
         iron->rejected_pairs++;
-        return false;
+        return;
     }
     if (!(iron->scale_uT > DCM_REAL(0))) {
         iron->scale_uT = dcm_norm3(iron->anchor_uT);
@@ -374,7 +376,7 @@ bool dcm_iron_observe(dcm_iron *iron, double t_s, const dcm_real m_uT[3], const 
     iron->residual_ms = first ? r2 : iron->residual_ms + RESIDUAL_WEIGHT * ((disturbed ? GATE2 * iron->residual_ms : r2) - iron->residual_ms);
     if (disturbed || !isfinite(r2)) {
         iron->rejected_pairs++;
-        return false;
+        return;
     }
     /* Older pairs fade: weight memory / (memory + span) per pair, about exp(-span / memory). */
     dcm_real fade = memory_s / (memory_s + (dcm_real)span_s);
@@ -394,18 +396,18 @@ bool dcm_iron_observe(dcm_iron *iron, double t_s, const dcm_real m_uT[3], const 
     }
     iron->pairs++;
     if (iron->solved && t_s - iron->solved_t_s < SOLVE_INTERVAL_S) {
-        return false;
+        return;
     }
     iron->solved = true;
     iron->solved_t_s = t_s;
     dcm_real x[N];
     bool soft;
     if (!solve_excited(iron, x, &soft)) {
-        return false;
+        return;
     }
     for (int j = 0; j < 5; j++) {
         if (!(dcm_fabs(x[j]) <= MAX_SOFT_IRON)) {
-            return false;
+            return;
         }
     }
     for (int j = 0; j < N; j++) {
@@ -413,7 +415,6 @@ bool dcm_iron_observe(dcm_iron *iron, double t_s, const dcm_real m_uT[3], const 
     }
     iron->soft_applied = soft;
     take_solution(iron);
-    return true;
 }
 
 void dcm_iron_correct(const dcm_iron *iron, const dcm_real m_uT[3], dcm_real corrected_uT[3])

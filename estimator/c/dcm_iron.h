@@ -30,10 +30,9 @@ static inline void dcm_iron_lose_anchor(dcm_iron *iron)
 
 /* One reading m_uT (as the settings' calibration left it) at t_s, with the latest specific
  * force f_m_s2 (gravity_m_s2 its magnitude at rest). Pairs it with the anchor once the body
- * has turned by min_turn_rad since, updates the correction, and makes it the
- * anchor. memory_s: how long a pair keeps its weight. Returns true when the correction
- * changed. */
-bool dcm_iron_observe(dcm_iron *iron, double t_s, const dcm_real m_uT[3], const dcm_real f_m_s2[3], dcm_real gravity_m_s2,
+ * has turned by min_turn_rad since, updates the correction, and makes it the anchor.
+ * memory_s: how long a pair keeps its weight (0: nothing is learnt). */
+void dcm_iron_observe(dcm_iron *iron, double t_s, const dcm_real m_uT[3], const dcm_real f_m_s2[3], dcm_real gravity_m_s2,
                       dcm_real memory_s, dcm_real min_turn_rad);
 
 /* corrected = matrix m - offset: the field with hard and soft iron taken off. */
