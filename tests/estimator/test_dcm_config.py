@@ -39,6 +39,8 @@ def test_every_field_carries_its_unit():
         ("accel_trust_zero_m_s2", 0.5, "accel_trust_zero_m_s2 must exceed accel_trust_full_m_s2"),
         ("mag_hard_iron_uT", (1.0, 2.0), r"mag_hard_iron_uT must be 3 finite numbers, got \(1.0, 2.0\)"),
         ("mag_soft_iron_matrix", (1.0,) * 9, "mag_soft_iron_matrix must have a positive determinant"),
+        ("mag_iron_memory_s", -1.0, "mag_iron_memory_s must be >= 0, got -1.0"),
+        ("mag_iron_min_turn_rad", 0.0, r"mag_iron_min_turn_rad must be within 0..pi \(exclusive\), got 0.0"),
     ],
 )
 def test_invalid_values_are_refused_by_name(field, value, message):
