@@ -105,7 +105,7 @@ class DcmConfig:
     # mag_iron_min_turn_rad apart by the gyro and the rotation between them; a pair's weight
     # fades over mag_iron_memory_s (0 turns the learner off).
     mag_iron_memory_s: float = 120.0
-    mag_iron_min_turn_rad: float = 0.35
+    mag_iron_min_turn_rad: float = 0.52
     # Complementary filter of velocity and position (gains per second of fix interval).
     gps_vel_gain_per_s: float = 1.0
     gps_pos_gain_per_s: float = 0.5

@@ -55,7 +55,7 @@ dcm_settings dcm_settings_default(void)
     s.gps_heading_accel_m_s2 = DCM_REAL(1);
     s.gps_heading_ratio = DCM_REAL(1);
     s.mag_iron_memory_s = DCM_REAL(120);
-    s.mag_iron_min_turn_rad = DCM_REAL(0.35);
+    s.mag_iron_min_turn_rad = DCM_REAL(0.52);
     s.gps_mag_vector_ratio = DCM_REAL(0.5);
     s.gps_vel_gain_per_s = DCM_REAL(1);
     s.gps_pos_gain_per_s = DCM_REAL(0.5);

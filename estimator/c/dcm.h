@@ -156,7 +156,7 @@ typedef struct {
      * them. A pair's weight fades over mag_iron_memory_s, so a changed payload is learnt
      * again; 0 turns the learner off. */
     dcm_real mag_iron_memory_s;          /* 120 */
-    dcm_real mag_iron_min_turn_rad;      /* 0.35 (20 deg) */
+    dcm_real mag_iron_min_turn_rad;      /* 0.52 (30 deg) */
     /* Magnetometer calibration from an all-orientation recording (bench calibrate): each
      * reading m becomes mag_soft_iron_matrix (m - mag_hard_iron_uT) before anything else sees it;
      * the online learner above then learns only what remains (a changed payload, drift). */

@@ -50,8 +50,8 @@
 /* A direction of the offset is learnt once turned about at least this fraction of the most
  * turned one; soft iron once every direction is. */
 #define EXCITED DCM_REAL(0.2)
-/* ... and once it holds the information of about six pairs turned 20 deg about axes across
- * it (2 (1 - cos 20 deg) = 0.12 each): a few pairs' gyro and field errors are no iron. */
+/* ... and once it holds the information of about three pairs turned 30 deg about axes
+ * across it (2 (1 - cos 30 deg) = 0.27 each): one pair's gyro and field errors are no iron. */
 #define MIN_INFO DCM_REAL(0.7)
 /* No installation distorts the field's scale by half: a solution beyond is not iron. */
 #define MAX_SOFT_IRON DCM_REAL(0.5)

@@ -41,7 +41,7 @@ def test_calibration_from_the_rig_cuts_the_heading_error_of_a_quadrotor_flight(q
     after = _heading_rms_deg(quad_truth, meas, f"dcm:mag_calibration={calibration_file}")
     # uncalibrated, 25 uT of hard iron against a 21 uT horizontal field swings the compass by
     # tens of degrees as the quadrotor yaws, until the online learner has the horizontal
-    # offset from the first yaw spin, 20 s in (measured 23.2 deg RMS; 23-27 over seeds 5-7)
+    # offset from the first yaw spin, 20 s in (measured 23.1 deg RMS; 23-27 over seeds 5-7)
     assert before > 15.0
     # calibrated, what is left is the estimator's own error through the yaw spins (measured
     # 4.6 deg; 3.3-4.6 over seeds 5-7; quadrotor-path's unit, with the profile's few uT of
@@ -69,6 +69,6 @@ def test_online_learner_keeps_a_batch_calibration(tumble_measurements):
     the learner has nothing to correct and must not wander off."""
     base = estimator.DcmConfig(mag_declination_rad=tumble_measurements.meta["mag_declination_rad"])
     config = calibrate_measurements(tumble_measurements).configure(base)
-    # measured 0.63 % (0.3 uT: the gyro's scale and offset errors over the pairs' turns);
+    # measured 0.52 % (0.26 uT: the gyro's scale and offset errors over the pairs' turns);
     # the batch fit's own target is 1 %
     assert _online_error_ratio(tumble_measurements, config) < 0.01
