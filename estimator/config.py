@@ -30,7 +30,7 @@ class DcmConfig:
     # Angle from true north to magnetic north, east positive.
     mag_declination_rad: float = 0.0
     # Per-axis clamp on the learnt gyro bias (anti-windup).
-    gyro_bias_limit_rad_s: float = 0.2
+    gyro_bias_limit_rad_s: float = 0.4
     # Longer IMU intervals are gaps, not integrated across.
     max_dt_s: float = 0.5
     # Readings beyond these per-axis magnitudes are rejected as corrupt.
@@ -70,8 +70,8 @@ class DcmConfig:
     # by more than mag_field_tolerance_ratio (fraction of the magnitude) is not trusted.
     mag_field_tolerance_ratio: float = 0.05
     mag_reference_time_s: float = 30.0
-    # Rest: bias-corrected rate below rest_rate_rad_s and accelerometer within rest_accel_m_s2
-    # of its low-passed value. Start-up ends when motion follows rest_time_s of rest, and
+    # Rest: gyro within rest_rate_rad_s and accelerometer within rest_accel_m_s2 of their
+    # low-passed values (steady: a still gyro reads its offset, however large). Start-up ends when motion follows rest_time_s of rest, and
     # raises the integral gains only at rest with the accelerometer noise below rest_accel_m_s2.
     rest_rate_rad_s: float = 0.05
     rest_accel_m_s2: float = 0.3

@@ -21,7 +21,7 @@ dcm_settings dcm_settings_default(void)
     s.accel_trust_zero_m_s2 = DCM_REAL(3.0);
     s.gravity_m_s2 = DCM_REAL(9.80665);
     s.mag_declination_rad = DCM_REAL(0);
-    s.gyro_bias_limit_rad_s = DCM_REAL(0.2);
+    s.gyro_bias_limit_rad_s = DCM_REAL(0.4);
     s.max_dt_s = DCM_REAL(0.5);
     s.gyro_reject_rad_s = DCM_REAL(100);
     s.accel_reject_m_s2 = DCM_REAL(2000);
@@ -815,6 +815,7 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
         level_from_references(state);
         for (int i = 0; i < 3; i++) {
             state->accel_lp_m_s2[i] = accel_m_s2[i];
+            state->gyro_lp_rad_s[i] = gyro_rad_s[i];
         }
     }
     if (!state->have_imu_time) {
@@ -873,7 +874,6 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
         spin_factor = dcm_sqrt(spin2) / s->spin_gain_ref_rad_s;
         spin_factor = spin_factor > s->spin_gain_max_ratio ? s->spin_gain_max_ratio : spin_factor;
     }
-    bool integrate = spin2 <= state->spin_integral_limit2;
     bool fast_spin = spin2 > state->rejection_spin_limit2;
     d->gain_factor = startup * spin_factor;
 
@@ -887,19 +887,28 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
     }
     dcm_real turn2 = dcm_dot3(turn_lp, turn_lp);
 
-    /* Rest and accelerometer noise, from the accelerometer's deviation from its own mean. */
-    dcm_real dev2 = DCM_REAL(0);
+    /* Rest and accelerometer noise, from each sensor's deviation from its own mean. The
+     * gyro's steadiness, not its reading, tells rest: at rest it reads the offset still to be
+     * learnt, which may be far above rest_rate_rad_s (a consumer part's turn-on offset without
+     * a boot calibration, up to 20 deg/s). */
+    dcm_real dev2 = DCM_REAL(0), gyro_dev2 = DCM_REAL(0);
     for (int i = 0; i < 3; i++) {
         dcm_real dev = accel_m_s2[i] - state->accel_lp_m_s2[i];
         dev2 += dev * dev;
         state->accel_lp_m_s2[i] += k * dev;
+        dcm_real gyro_dev = gyro_rad_s[i] - state->gyro_lp_rad_s[i];
+        gyro_dev2 += gyro_dev * gyro_dev;
+        state->gyro_lp_rad_s[i] += k * gyro_dev;
     }
     /* Rising with one filter time (turbulence is seen within a second, also from the start),
      * falling with five (a lull in turbulence is not quiet). */
     dcm_real noise_k = dev2 > state->accel_noise_lp_m2_s4 ? k : DCM_REAL(0.2) * k;
     state->accel_noise_lp_m2_s4 += noise_k * (dev2 - state->accel_noise_lp_m2_s4);
     dcm_real noise2 = state->accel_noise_lp_m2_s4;
-    bool still = spin2 <= s->rest_rate_rad_s * s->rest_rate_rad_s && dev2 <= s->rest_accel_m_s2 * s->rest_accel_m_s2;
+    bool still = gyro_dev2 <= s->rest_rate_rad_s * s->rest_rate_rad_s && dev2 <= s->rest_accel_m_s2 * s->rest_accel_m_s2;
+    /* Fast spin holds the integrators. Gravity's not when the body is still: then the rate
+     * is offset, or a spin about the vertical (a turntable), which gravity does not see. */
+    bool integrate = spin2 <= state->spin_integral_limit2 || still;
     /* Quiet: at rest for a filter time (counted across start-ups) with a quiet accelerometer.
      * Only then may start-up raise the integral gains: in motion (a flight started in the
      * air, where a boot calibration already found the offset) the references carry

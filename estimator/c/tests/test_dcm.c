@@ -167,9 +167,11 @@ static void test_tilted_start_is_levelled_and_held(void)
           "rest attitude %.6g %.6g %.6g deg", rpy[0] / DEG, rpy[1] / DEG, rpy[2] / DEG);
 }
 
-static void test_gyro_offset_learnt_at_rest(void)
+/* scale 1: typical residual offsets after a boot calibration; scale 8: a consumer part's
+ * turn-on offset with none (9 deg/s on y, 12 deg/s in all; the datasheet allows 20 per axis). */
+static void test_gyro_offset_learnt_at_rest(double scale)
 {
-    const double bias[3] = {0.01, -0.02, 0.015};     /* rad/s, typical MEMS offsets */
+    const double bias[3] = {0.01 * scale, -0.02 * scale, 0.015 * scale}; /* rad/s */
     const double field_ned_uT[3] = {20.0, 2.0, 45.0}; /* inclined field, as at mid latitudes */
     dcm_real truth[3][3], f[3], m[3], b[3];
     dcm_from_euler((dcm_real)(5 * DEG), (dcm_real)(3 * DEG), (dcm_real)(30 * DEG), truth);
@@ -180,10 +182,10 @@ static void test_gyro_offset_learnt_at_rest(void)
     dcm_state st;
     dcm_init(&st, &s);
     dcm_real gyro[3] = {(dcm_real)bias[0], (dcm_real)bias[1], (dcm_real)bias[2]};
-    /* 200 Hz IMU, 50 Hz magnetometer, 60 s. With kp = 0.5/s, ki = 0.05/s^2 each loop's slowest
-     * pole is (kp - sqrt(kp^2 - 4 ki)) / 2 = 0.138/s (7.2 s). x and y are within 1% by 40 s;
-     * the tilt couples the two loops a little, so z overshoots by about 6% near 25 s before
-     * settling: at 60 s all three are within 1%, against the 5% required. */
+    /* 200 Hz IMU, 50 Hz magnetometer, 60 s. At rest, start-up raises kp 10 times and ki 100
+     * times for its first 10 s (the default loop, kp = 0.2/s and ki = 0.02/s^2, has poles at
+     * -0.1 +- 0.1i /s, a 10 s time constant), so by 60 s the offsets are within 0.01 % (both
+     * scales, measured) against the 5 % required, the attitude within 0.01 and 0.08 deg. */
     for (int k = 0; k < 200 * 60; k++) {
         double t = k / 200.0;
         if (k % 4 == 0) {
@@ -193,11 +195,11 @@ static void test_gyro_offset_learnt_at_rest(void)
     }
     dcm_get_gyro_bias(&st, b);
     for (int i = 0; i < 3; i++) {
-        CHECK(fabs(b[i] - bias[i]) < 0.05 * fabs(bias[i]), "bias[%d] %.5g, true %.5g", i, b[i], bias[i]);
+        CHECK(fabs(b[i] - bias[i]) < 0.05 * fabs(bias[i]), "offset x%g: bias[%d] %.5g, true %.5g", scale, i, b[i], bias[i]);
     }
     dcm_real R[3][3];
     dcm_get_dcm(&st, &R[0][0]);
-    CHECK(angle_between(R, truth) < 0.1 * DEG, "attitude error %.3g deg", angle_between(R, truth) / DEG);
+    CHECK(angle_between(R, truth) < 0.1 * DEG, "offset x%g: attitude error %.3g deg", scale, angle_between(R, truth) / DEG);
 }
 
 static void test_heading_converges_from_90_deg(void)
@@ -607,7 +609,8 @@ int main(void)
     test_constant_rate_integrates_exactly(1000.0);
     test_orthonormal_over_a_million_random_steps();
     test_tilted_start_is_levelled_and_held();
-    test_gyro_offset_learnt_at_rest();
+    test_gyro_offset_learnt_at_rest(1.0);
+    test_gyro_offset_learnt_at_rest(8.0);
     test_heading_converges_from_90_deg();
     test_non_finite_inputs_rejected();
     test_time_faults_and_broken_dcm_recover();
