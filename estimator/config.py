@@ -42,7 +42,7 @@ class DcmConfig:
     startup_time_s: float = 10.0
     startup_gain_ratio: float = 10.0
     # Spin-rate schedule: kp grows with spin above the reference rate (up to spin_gain_max_ratio
-    # times); the integrators hold above spin_integral_limit_rad_s.
+    # times); the integrators hold above spin_integral_limit_rad_s (gravity's not at rest).
     spin_gain_ref_rad_s: float = 3.5
     spin_gain_max_ratio: float = 1.0
     spin_integral_limit_rad_s: float = 0.35
@@ -70,9 +70,11 @@ class DcmConfig:
     # by more than mag_field_tolerance_ratio (fraction of the magnitude) is not trusted.
     mag_field_tolerance_ratio: float = 0.05
     mag_reference_time_s: float = 30.0
-    # Rest: gyro within rest_rate_rad_s and accelerometer within rest_accel_m_s2 of their
-    # low-passed values (steady: a still gyro reads its offset, however large). Start-up ends when motion follows rest_time_s of rest, and
-    # raises the integral gains only at rest with the accelerometer noise below rest_accel_m_s2.
+    # Rest: accelerometer within rest_accel_m_s2 of its low-passed value, and the rate below
+    # rest_rate_rad_s or the gyro steady within it while the field holds still in body axes
+    # (a still gyro reads its offset). Start-up ends when motion follows rest_time_s of rest,
+    # and raises the integral gains only at rest with the accelerometer noise below
+    # rest_accel_m_s2.
     rest_rate_rad_s: float = 0.05
     rest_accel_m_s2: float = 0.3
     rest_time_s: float = 5.0
@@ -224,9 +226,10 @@ class DcmConfig:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
 
     def sensor_axes_hard_iron_uT(self, online_offset_uT) -> np.ndarray:
-        """The hard iron the online offset ``o`` (3,) or (N, 3) stands for in the sensor's own
-        axes: it acts on readings this configuration already calibrated, ``S (m - h)``, so it is
-        the centre ``h + S^-1 o``, comparable with an injected hard iron whatever is loaded."""
+        """The hard iron the online learner holds, ``o`` (3,) or (N, 3), in the sensor's own
+        axes: ``o`` is the centre of the readings this configuration already calibrated,
+        ``S (m - h)``, so in the sensor's axes it is ``h + S^-1 o``, comparable with an
+        injected hard iron whatever is loaded."""
         S = np.reshape(self.mag_soft_iron_matrix, (3, 3))
         o = np.asarray(online_offset_uT, dtype=np.float64)
         return np.asarray(self.mag_hard_iron_uT) + np.linalg.solve(S, o.T).T

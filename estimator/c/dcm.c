@@ -887,10 +887,11 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
     }
     dcm_real turn2 = dcm_dot3(turn_lp, turn_lp);
 
-    /* Rest and accelerometer noise, from each sensor's deviation from its own mean. The
-     * gyro's steadiness, not its reading, tells rest: at rest it reads the offset still to be
-     * learnt, which may be far above rest_rate_rad_s (a consumer part's turn-on offset without
-     * a boot calibration, up to 20 deg/s). */
+    /* Rest and accelerometer noise, from each sensor's deviation from its own mean. At rest
+     * the gyro reads the offset still to be learnt, which may be far above rest_rate_rad_s
+     * (a consumer part's turn-on offset without a boot calibration): a steady gyro is rest
+     * too when the magnetometer's field holds still in body axes, which a steady turn (gyro
+     * and accelerometer steady as well) does not. */
     dcm_real dev2 = DCM_REAL(0), gyro_dev2 = DCM_REAL(0);
     for (int i = 0; i < 3; i++) {
         dcm_real dev = accel_m_s2[i] - state->accel_lp_m_s2[i];
@@ -905,7 +906,10 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
     dcm_real noise_k = dev2 > state->accel_noise_lp_m2_s4 ? k : DCM_REAL(0.2) * k;
     state->accel_noise_lp_m2_s4 += noise_k * (dev2 - state->accel_noise_lp_m2_s4);
     dcm_real noise2 = state->accel_noise_lp_m2_s4;
-    bool still = gyro_dev2 <= s->rest_rate_rad_s * s->rest_rate_rad_s && dev2 <= s->rest_accel_m_s2 * s->rest_accel_m_s2;
+    dcm_real rest2 = s->rest_rate_rad_s * s->rest_rate_rad_s;
+    bool field_still = state->mag_steady && t_s - state->last_mag_t_s <= (double)s->max_dt_s;
+    bool gyro_still = spin2 <= rest2 || (field_still && gyro_dev2 <= rest2);
+    bool still = gyro_still && dev2 <= s->rest_accel_m_s2 * s->rest_accel_m_s2;
     /* Fast spin holds the integrators. Gravity's not when the body is still: then the rate
      * is offset, or a spin about the vertical (a turntable), which gravity does not see. */
     bool integrate = spin2 <= state->spin_integral_limit2 || still;
@@ -1091,6 +1095,32 @@ static dcm_real mag_trust(dcm_state *state, dcm_real norm_uT, dcm_real down_uT, 
     return trust;
 }
 
+/* Whether the field holds still in body axes: within rest_rate_rad_s x motion_filter_time_s
+ * of its magnitude from its own mean (low-passed over motion_filter_time_s), as a field
+ * turning at the rest rate would be. Iron is fixed in body axes and does not matter. */
+static void field_steadiness(dcm_state *state, const dcm_real m_uT[3], double dt_s)
+{
+    const dcm_settings *s = &state->settings;
+    dcm_real *lp = state->mag_lp_uT;
+    if (!state->have_mag || !(dt_s > 0.0) || dt_s > (double)s->max_dt_s) {
+        lp[0] = m_uT[0];
+        lp[1] = m_uT[1];
+        lp[2] = m_uT[2];
+        state->mag_steady = false;
+        return;
+    }
+    dcm_real k = (dcm_real)dt_s * state->inv_motion_time;
+    k = k > DCM_REAL(1) ? DCM_REAL(1) : k;
+    dcm_real dev2 = DCM_REAL(0);
+    for (int i = 0; i < 3; i++) {
+        dcm_real dev = m_uT[i] - lp[i];
+        dev2 += dev * dev;
+        lp[i] += k * dev;
+    }
+    dcm_real tol = s->rest_rate_rad_s * s->motion_filter_time_s;
+    state->mag_steady = dev2 <= tol * tol * dcm_dot3(lp, lp);
+}
+
 void dcm_update_mag(dcm_state *state, double t_s, const dcm_real mag_raw_uT[3])
 {
     const dcm_settings *s = &state->settings;
@@ -1117,6 +1147,7 @@ void dcm_update_mag(dcm_state *state, double t_s, const dcm_real mag_raw_uT[3])
         return;
     }
     double dt_s = state->have_mag ? t_s - state->last_mag_t_s : 0.0;
+    field_steadiness(state, mag_raw_uT, dt_s);
     d->mag_updates++;
     d->heading_correction_applied = false;
     d->heading_trust = DCM_REAL(0);

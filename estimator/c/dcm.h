@@ -41,7 +41,7 @@ typedef struct {
     /* Declination of the local field: angle from true north to magnetic north, east positive. */
     dcm_real mag_declination_rad;    /* 0 */
     /* Largest gyro bias the integrator may learn, per axis (anti-windup clamp). */
-    dcm_real gyro_bias_limit_rad_s;  /* 0.4 (23 deg/s: a consumer part's 20 deg/s turn-on offset) */
+    dcm_real gyro_bias_limit_rad_s;  /* 0.4 (23 deg/s: a consumer part's turn-on offset is 20) */
     /* An IMU interval longer than this is a gap: the sample is not integrated across it, and
      * the start-up phase begins again. */
     dcm_real max_dt_s;               /* 0.5 */
@@ -57,7 +57,8 @@ typedef struct {
     /* Spin-rate scheduling. Above spin_gain_ref_rad_s the proportional gains grow in
      * proportion to the spin rate, up to spin_gain_max_ratio times, since scale-factor errors then
      * drift the attitude fastest; above spin_integral_limit_rad_s the integrators hold, since
-     * those errors would otherwise be learnt as an offset. */
+     * those errors would otherwise be learnt as an offset (gravity's not while the body is at
+     * rest: the rate is then offset, or a spin about the vertical, which gravity cannot see). */
     dcm_real spin_gain_ref_rad_s;        /* 3.5 (200 deg/s) */
     dcm_real spin_gain_max_ratio;              /* 1 (>= 1; 1 disables the growth) */
     dcm_real spin_integral_limit_rad_s;  /* 0.35 (20 deg/s) */
@@ -99,10 +100,12 @@ typedef struct {
      * mag_field_tolerance_ratio of the magnitude is not trusted. */
     dcm_real mag_field_tolerance_ratio;        /* 0.05 (5%) */
     dcm_real mag_reference_time_s;       /* 30 */
-    /* Rest: the gyro within rest_rate_rad_s and the accelerometer within rest_accel_m_s2 of
-     * their low-passed values, sample after sample: steadiness, since a still gyro reads its
-     * offset, which may be large (a consumer part's 20 deg/s without a boot calibration). When motion begins after
-     * rest_time_s at rest in start-up, start-up ends: tilt and offset were found at rest, and
+    /* Rest: the accelerometer within rest_accel_m_s2 of its low-passed value, sample after
+     * sample, and the bias-corrected rate below rest_rate_rad_s, or the gyro within it of its
+     * low-passed value while the magnetometer's field holds still in body axes: a still gyro
+     * reads its offset, which may be large (offsets up to about 15 deg/s per axis are learnt
+     * without a boot calibration). When motion begins after rest_time_s at rest in start-up,
+     * start-up ends: tilt and offset were found at rest, and
      * raised gains (which never reject) would follow a take-off run's false tilt. Start-up
      * raises the integral gains only at rest (the rest test held for motion_filter_time_s)
      * with a quiet accelerometer (its noise, below, under rest_accel_m_s2): in motion, a
@@ -312,6 +315,8 @@ typedef struct {
     dcm_real forward_speed_m_s;       /* speed along body x for centripetal compensation */
     dcm_real accel_lp_m_s2[3];        /* low-passed accelerometer, body axes */
     dcm_real gyro_lp_rad_s[3];        /* low-passed gyro, body axes (offset included) */
+    dcm_real mag_lp_uT[3];            /* low-passed magnetometer, body axes */
+    bool mag_steady;                  /* the field held still in body axes at the last sample */
     dcm_real accel_noise_lp_m2_s4;    /* low-passed squared deviation from it */
     dcm_real rest_s;                  /* how long the rest test has held */
     dcm_real cos_integral_limit;

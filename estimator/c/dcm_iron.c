@@ -26,7 +26,8 @@
 #define N DCM_IRON_UNKNOWNS
 #define ROWS 4 /* equations per pair: the rotation's three, the magnitude's one */
 /* The magnitude equation's weight beside the rotation's (each per equation): equal weight
- * did best on BROAD (1, 3, 10: mean total 2.62, 2.78, 3.15 deg) and on the tumble. */
+ * did best on BROAD (1, 3, 10: mean total 2.62, 2.78, 3.15 deg, measured with pairs of 20
+ * deg) and on the tumble. */
 #define MAGNITUDE_WEIGHT DCM_REAL(1)
 /* A pair spanning longer than this is not used: gyro drift and changes of the field over it
  * outweigh what it tells. */
@@ -42,7 +43,7 @@
  * noisy pairs (a field varying in space, indoors) as against clean ones. */
 #define SOFT_IRON_SPREAD2 DCM_REAL(0.0025) /* (5 %)^2 */
 #define HARD_IRON_SPREAD2 DCM_REAL(0.25)   /* (50 %)^2 */
-#define PRIOR_FLOOR DCM_REAL(1e-8)       /* keeps the system positive definite before any residual */
+#define PRIOR_FLOOR_RATIO DCM_REAL(1e-6) /* of the mean information: positive definite before any residual */
 /* A pair whose residual exceeds 3 times the RMS of recent ones (and 2 % of the field) saw a
  * field that changed between its readings: a disturbance, not iron. */
 #define GATE2 DCM_REAL(9)
@@ -53,6 +54,8 @@
 /* ... and once it holds the information of about three pairs turned 30 deg about axes
  * across it (2 (1 - cos 30 deg) = 0.27 each): one pair's gyro and field errors are no iron. */
 #define MIN_INFO DCM_REAL(0.7)
+/* Below this a reading is no field to scale by (the Earth's is 22-67 uT). */
+#define MIN_FIELD_UT DCM_REAL(1)
 /* No installation distorts the field's scale by half: a solution beyond is not iron. */
 #define MAX_SOFT_IRON DCM_REAL(0.5)
 /* Recent residuals: their mean square follows each pair's by this fraction. */
@@ -265,10 +268,12 @@ static void symmetric_eigen3(const dcm_real A_in[3][3], dcm_real w[3], dcm_real 
  * turn axes n, tells which directions the turns have excited: the offset along an axis the
  * body only turned about is not seen at all, and barely so where the axis wobbled (an
  * aircraft's turns, a multirotor's yaw spins), where gyro errors then outweigh it. So:
- * every eigenvalue at least EXCITED of the largest: the whole model (hard and soft iron);
- * otherwise no soft iron (with one axis turned about, the readings lie on a circle, which
- * many ellipsoids pass through) and the offset along the excited directions only. Returns
- * false when the full system turns out not positive definite. */
+ * every eigenvalue at least EXCITED of the largest (and MIN_INFO): the whole model, hard
+ * and soft iron. Otherwise (or should that system fail) the soft iron is held where it was
+ * (with one axis turned about, the readings lie on a circle, which many ellipsoids pass
+ * through) and the offset is solved for along the excited directions only, given it; along
+ * the others it too is held. Nothing learnt is dropped when the motion changes. Returns
+ * false when nothing could be solved for. */
 static bool solve_excited(const dcm_iron *iron, dcm_real x[N], bool *soft)
 {
     dcm_real C[3][3], w[3], V[3][3];
@@ -280,24 +285,40 @@ static bool solve_excited(const dcm_iron *iron, dcm_real x[N], bool *soft)
     symmetric_eigen3((const dcm_real(*)[3])C, w, V);
     dcm_real w_max = w[0] > w[1] ? (w[0] > w[2] ? w[0] : w[2]) : (w[1] > w[2] ? w[1] : w[2]);
     dcm_real w_min = w[0] < w[1] ? (w[0] < w[2] ? w[0] : w[2]) : (w[1] < w[2] ? w[1] : w[2]);
-    *soft = w_min >= EXCITED * w_max && w_min >= MIN_INFO;
+    /* The prior's floor follows the information's scale: a fixed one would vanish in float. */
+    dcm_real trace = DCM_REAL(0);
+    for (int j = 0; j < N; j++) {
+        trace += iron->info[j][j];
+    }
+    dcm_real floor = PRIOR_FLOOR_RATIO * trace / (dcm_real)N + DCM_REAL(1e-30);
     dcm_real prior[N];
     for (int j = 0; j < N; j++) {
-        prior[j] = iron->residual_ms / (j < 5 ? SOFT_IRON_SPREAD2 : HARD_IRON_SPREAD2) + PRIOR_FLOOR;
+        prior[j] = iron->residual_ms / (j < 5 ? SOFT_IRON_SPREAD2 : HARD_IRON_SPREAD2) + floor;
     }
-    if (*soft) {
-        return solve((const dcm_real(*)[N])iron->info, prior, iron->rhs, x);
+    *soft = w_min >= EXCITED * w_max && w_min >= MIN_INFO;
+    if (*soft && solve((const dcm_real(*)[N])iron->info, prior, iron->rhs, x)) {
+        return true;
+    }
+    *soft = iron->soft_applied;
+    /* b = rhs_c - info_cD d: the offset's equations with the soft iron held */
+    dcm_real b[3];
+    for (int i = 0; i < 3; i++) {
+        b[i] = iron->rhs[5 + i];
+        for (int j = 0; j < 5; j++) {
+            b[i] -= iron->info[5 + i][j] * iron->solution[j];
+        }
     }
     for (int j = 0; j < N; j++) {
-        x[j] = DCM_REAL(0);
+        x[j] = iron->solution[j];
     }
     for (int k = 0; k < 3; k++) {
         if (!(w[k] >= EXCITED * w_max) || !(w[k] >= MIN_INFO)) {
             continue;
         }
-        dcm_real along = (V[0][k] * iron->rhs[5] + V[1][k] * iron->rhs[6] + V[2][k] * iron->rhs[7]) / (w[k] + prior[5]);
+        dcm_real held = V[0][k] * x[5] + V[1][k] * x[6] + V[2][k] * x[7];
+        dcm_real along = (V[0][k] * b[0] + V[1][k] * b[1] + V[2][k] * b[2]) / (w[k] + prior[5]);
         for (int i = 0; i < 3; i++) {
-            x[5 + i] += along * V[i][k];
+            x[5 + i] += (along - held) * V[i][k];
         }
     }
     return dcm_all_finite(x, N);
@@ -357,7 +378,14 @@ void dcm_iron_observe(dcm_iron *iron, double t_s, const dcm_real m_uT[3], const 
         return;
     }
     if (!(iron->scale_uT > DCM_REAL(0))) {
-        iron->scale_uT = dcm_norm3(iron->anchor_uT);
+        /* The unknowns' scale, from the first pair: a glitch reading (the Earth's field is
+         * 22-67 uT everywhere) must not set it. */
+        dcm_real scale = dcm_norm3(iron->anchor_uT);
+        if (!(scale >= MIN_FIELD_UT)) {
+            set_anchor(iron, t_s, m_uT, f_m_s2);
+            return;
+        }
+        iron->scale_uT = scale;
     }
     dcm_real J[ROWS][N], y[ROWS], r2 = DCM_REAL(0);
     pair_equations(iron, m_uT, J, y);
@@ -373,7 +401,8 @@ void dcm_iron_observe(dcm_iron *iron, double t_s, const dcm_real m_uT[3], const 
     bool disturbed = !first && r2 > GATE2 * iron->residual_ms && r2 > GATE_FLOOR2;
     /* The residuals' mean square follows each pair, a disturbed one counted at the gate only:
      * a lasting change of the residuals (the iron itself changed) is followed, a burst not. */
-    iron->residual_ms = first ? r2 : iron->residual_ms + RESIDUAL_WEIGHT * ((disturbed ? GATE2 * iron->residual_ms : r2) - iron->residual_ms);
+    dcm_real counted = disturbed ? GATE2 * iron->residual_ms : r2;
+    iron->residual_ms = first ? r2 : iron->residual_ms + RESIDUAL_WEIGHT * (counted - iron->residual_ms);
     if (disturbed || !isfinite(r2)) {
         iron->rejected_pairs++;
         return;
@@ -395,7 +424,7 @@ void dcm_iron_observe(dcm_iron *iron, double t_s, const dcm_real m_uT[3], const 
         }
     }
     iron->pairs++;
-    if (iron->solved && t_s - iron->solved_t_s < SOLVE_INTERVAL_S) {
+    if (iron->solved && t_s >= iron->solved_t_s && t_s - iron->solved_t_s < SOLVE_INTERVAL_S) {
         return;
     }
     iron->solved = true;

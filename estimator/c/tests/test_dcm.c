@@ -602,6 +602,33 @@ static void test_iron_along_a_single_turn_axis_left_alone(void)
     CHECK(soft[0] == 1 && soft[1] == 0 && soft[4] == 1 && soft[8] == 1, "soft iron learnt from a single axis");
 }
 
+/* A steady coordinated turn keeps gyro and accelerometer as steady as rest does; the field
+ * turning in body axes tells it from rest, so start-up's raised integral gains (which would
+ * learn the turn's false "down" as an offset) never come. 0.5 rad/s at 27 deg of bank. */
+static void test_a_steady_turn_is_not_rest(void)
+{
+    const double field_ned_uT[3] = {20.0, 0.0, 45.0};
+    const double omega = 0.5, bank = 27 * DEG;
+    dcm_state st;
+    dcm_init(&st, NULL);
+    int rest_samples = 0;
+    for (int k = 0; k < 200 * 20; k++) {
+        double t = k / 200.0;
+        dcm_real truth[3][3], m[3];
+        dcm_from_euler((dcm_real)bank, 0, (dcm_real)(omega * t), truth);
+        /* body rate: the earth-vertical turn rate in body axes; specific force along body z */
+        dcm_real gyro[3] = {(dcm_real)(omega * truth[2][0]), (dcm_real)(omega * truth[2][1]), (dcm_real)(omega * truth[2][2])};
+        dcm_real f[3] = {0, 0, (dcm_real)(-G / cos(bank))};
+        dcm_update_imu(&st, t, gyro, f);
+        if (k % 4 == 0) {
+            body_field(truth, field_ned_uT, m);
+            dcm_update_mag(&st, t, m);
+        }
+        rest_samples += dcm_get_diagnostics(&st).at_rest ? 1 : 0;
+    }
+    CHECK(rest_samples == 0, "%d samples of a steady turn taken for rest", rest_samples);
+}
+
 int main(void)
 {
     test_default_settings_valid();
@@ -620,6 +647,7 @@ int main(void)
     test_baro_altitude();
     test_mag_calibration_applied();
     test_lost_attitude_rejected_then_recovered();
+    test_a_steady_turn_is_not_rest();
     test_iron_learnt_from_tumbling();
     test_iron_along_a_single_turn_axis_left_alone();
     printf("%s precision: %d failure(s)\n", PRECISION_NAME, failures);
