@@ -1340,6 +1340,7 @@ dcm_diagnostics dcm_get_diagnostics(const dcm_state *state)
     dcm_diagnostics d = state->diag;
     d.mag_iron_pairs = state->mag_iron.pairs;
     d.mag_iron_rejected_pairs = state->mag_iron.rejected_pairs;
+    d.mag_iron_residual_uT = dcm_iron_residual_uT(&state->mag_iron);
     d.spin_rate_rad_s = dcm_sqrt(state->spin2_rad2_s2);
     d.turn_rate_rad_s = dcm_norm3(state->turn_rate_lp_rad_s);
     d.accel_noise_m_s2 = dcm_sqrt(state->accel_noise_lp_m2_s4);

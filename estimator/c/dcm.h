@@ -231,6 +231,7 @@ typedef struct {
     uint32_t recoveries;              /* rejections ended by recovery (both refs, and mag field) */
     uint32_t mag_iron_pairs;          /* reading pairs the iron learner used */
     uint32_t mag_iron_rejected_pairs; /* pairs the accelerometer or a field changing between the readings refuted */
+    dcm_real mag_iron_residual_uT;    /* RMS of the recent pairs' residuals, the learner's gate */
     uint32_t startups;                /* start-up phases begun (init, rebuild, gap) */
     /* GPS and barometer aiding. */
     dcm_real gps_tilt_weight;         /* weight of the last GPS tilt correction, 0..1 */
@@ -267,7 +268,6 @@ typedef struct {
     dcm_real turned[3][3];            /* body rotation since it: R_now = R_anchor turned */
     dcm_real turned_rad;              /* its angle */
     dcm_real pending_turn_rad[3];     /* gyro rotation since the last reading, not yet in turned */
-    dcm_real scale_uT;                /* |first anchor|: the unknowns' scale */
     dcm_real residual_ms;             /* recent pair residuals' mean square (scaled) */
     double anchor_t_s;
     double solved_t_s;                /* when the correction was last solved for */

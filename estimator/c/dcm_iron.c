@@ -54,17 +54,22 @@
 /* ... and once it holds the information of about three pairs turned 30 deg about axes
  * across it (2 (1 - cos 30 deg) = 0.27 each): one pair's gyro and field errors are no iron. */
 #define MIN_INFO DCM_REAL(0.7)
-/* Below this a reading is no field to scale by (the Earth's is 22-67 uT). */
-#define MIN_FIELD_UT DCM_REAL(1)
 /* No installation distorts the field's scale by half: a solution beyond is not iron. */
 #define MAX_SOFT_IRON DCM_REAL(0.5)
-/* Recent residuals: their mean square follows each pair's by this fraction. */
+/* Recent residuals: their mean square starts from what an uncorrected hard iron of half the
+ * field leaves in a pair turned 30 deg (a quarter of the field), so that a first pair with a
+ * glitch in it is gated like any other, and then follows each pair's by this fraction. */
 #define RESIDUAL_WEIGHT DCM_REAL(0.05)
+#define RESIDUAL_PRIOR DCM_REAL(0.0625)
+/* The unknowns are scaled by a field of this size, the order of the Earth's (22-67 uT), so
+ * that each is of order one; a fixed scale, which no glitch reading can set. */
+#define SCALE_UT DCM_REAL(50)
 
 void dcm_iron_reset(dcm_iron *iron)
 {
     const dcm_iron zero = {0};
     *iron = zero;
+    iron->residual_ms = RESIDUAL_PRIOR;
     iron->matrix[0][0] = iron->matrix[1][1] = iron->matrix[2][2] = DCM_REAL(1);
 }
 
@@ -157,7 +162,7 @@ static void set_anchor(dcm_iron *iron, double t_s, const dcm_real m_uT[3], const
 static void pair_equations(const dcm_iron *iron, const dcm_real m_uT[3], dcm_real J[ROWS][N], dcm_real y[ROWS])
 {
     dcm_real m1[3], m2[3], e1[3], e2[3], turned[3];
-    dcm_real inv_scale = DCM_REAL(1) / iron->scale_uT;
+    dcm_real inv_scale = DCM_REAL(1) / SCALE_UT;
     for (int i = 0; i < 3; i++) {
         m1[i] = iron->anchor_uT[i] * inv_scale;
         m2[i] = m_uT[i] * inv_scale;
@@ -213,7 +218,7 @@ static void take_solution(dcm_iron *iron)
         for (int j = 0; j < 3; j++) {
             iron->matrix[i][j] = (i == j ? DCM_REAL(1) : DCM_REAL(0)) + D[i][j];
         }
-        iron->offset_uT[i] = d[5 + i] * iron->scale_uT;
+        iron->offset_uT[i] = d[5 + i] * SCALE_UT;
     }
 }
 
@@ -377,16 +382,6 @@ void dcm_iron_observe(dcm_iron *iron, double t_s, const dcm_real m_uT[3], const 
         iron->rejected_pairs++;
         return;
     }
-    if (!(iron->scale_uT > DCM_REAL(0))) {
-        /* The unknowns' scale, from the first pair: a glitch reading (the Earth's field is
-         * 22-67 uT everywhere) must not set it. */
-        dcm_real scale = dcm_norm3(iron->anchor_uT);
-        if (!(scale >= MIN_FIELD_UT)) {
-            set_anchor(iron, t_s, m_uT, f_m_s2);
-            return;
-        }
-        iron->scale_uT = scale;
-    }
     dcm_real J[ROWS][N], y[ROWS], r2 = DCM_REAL(0);
     pair_equations(iron, m_uT, J, y);
     for (int i = 0; i < ROWS; i++) {
@@ -397,12 +392,21 @@ void dcm_iron_observe(dcm_iron *iron, double t_s, const dcm_real m_uT[3], const 
         r2 += r * r;
     }
     set_anchor(iron, t_s, m_uT, f_m_s2);
-    bool first = !(iron->residual_ms > DCM_REAL(0)); /* no residual to compare with yet */
-    bool disturbed = !first && r2 > GATE2 * iron->residual_ms && r2 > GATE_FLOOR2;
+    bool disturbed = r2 > GATE2 * iron->residual_ms && r2 > GATE_FLOOR2;
     /* The residuals' mean square follows each pair, a disturbed one counted at the gate only:
      * a lasting change of the residuals (the iron itself changed) is followed, a burst not. */
-    dcm_real counted = disturbed ? GATE2 * iron->residual_ms : r2;
-    iron->residual_ms = first ? r2 : iron->residual_ms + RESIDUAL_WEIGHT * (counted - iron->residual_ms);
+    /* The first accepted pairs replace the prior fast (weight 2 / (pairs + 2): after n of
+     * them its share is 2 / ((n + 1) (n + 2))), so that clean data tighten the gate within a
+     * few pairs; later ones follow by RESIDUAL_WEIGHT. A refused pair counts at the gate, a
+     * fifth as much: a lasting change (the iron itself changed) opens the gate after some
+     * tens of pairs, a burst of bad ones (a clipped gyro) does not. */
+    dcm_real weight = DCM_REAL(2) / (dcm_real)(iron->pairs + 2);
+    weight = weight < RESIDUAL_WEIGHT ? RESIDUAL_WEIGHT : weight;
+    if (disturbed) {
+        iron->residual_ms += DCM_REAL(0.2) * RESIDUAL_WEIGHT * (GATE2 - DCM_REAL(1)) * iron->residual_ms;
+    } else {
+        iron->residual_ms += weight * (r2 - iron->residual_ms);
+    }
     if (disturbed || !isfinite(r2)) {
         iron->rejected_pairs++;
         return;
@@ -476,6 +480,11 @@ void dcm_iron_hard_iron(const dcm_iron *iron, dcm_real hard_iron_uT[3])
     hard_iron_uT[0] = dcm_dot3(r0, iron->offset_uT) / det;
     hard_iron_uT[1] = dcm_dot3(r1, iron->offset_uT) / det;
     hard_iron_uT[2] = dcm_dot3(r2, iron->offset_uT) / det;
+}
+
+dcm_real dcm_iron_residual_uT(const dcm_iron *iron)
+{
+    return dcm_sqrt(iron->residual_ms) * SCALE_UT;
 }
 
 void dcm_iron_soft_iron(const dcm_iron *iron, dcm_real *matrix)

@@ -43,4 +43,7 @@ void dcm_iron_correct(const dcm_iron *iron, const dcm_real m_uT[3], dcm_real cor
 void dcm_iron_hard_iron(const dcm_iron *iron, dcm_real hard_iron_uT[3]);
 void dcm_iron_soft_iron(const dcm_iron *iron, dcm_real *matrix);
 
+/* RMS of the recent pairs' residuals (uT): what the gate compares each new pair with. */
+dcm_real dcm_iron_residual_uT(const dcm_iron *iron);
+
 #endif /* DCM_IRON_H */

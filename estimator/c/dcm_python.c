@@ -212,7 +212,7 @@ static PyObject *diagnostics_to_dict(const dcm_diagnostics *d)
         COUNT(gap_count) || COUNT(renorm_exact_count) || COUNT(rebuild_count) || COUNT(heading_resets) ||
         COUNT(bias_clamped_count) || COUNT(gravity_rejections) || COUNT(heading_rejections) ||
         COUNT(mag_disturbed_count) || COUNT(recoveries) || COUNT(startups) || COUNT(mag_iron_pairs) ||
-        COUNT(mag_iron_rejected_pairs) || REAL(gps_tilt_weight) ||
+        COUNT(mag_iron_rejected_pairs) || REAL(mag_iron_residual_uT) || REAL(gps_tilt_weight) ||
         REAL(gps_tilt_error_rad) || REAL(gps_heading_weight) || REAL(gps_pos_innovation_m) ||
         REAL(gps_vel_innovation_m_s) || REAL(dead_reckoning_s) || COUNT(gps_updates) || COUNT(rejected_gps_samples) ||
         COUNT(gps_innovation_rejections) || COUNT(gps_resets) || COUNT(baro_updates) || COUNT(rejected_baro_samples)) {

@@ -31,6 +31,9 @@ def precision(request):
 def _assert_finite(est):
     for name in OUTPUTS:
         assert np.isfinite(getattr(est, name)).all(), name
+    for name in ("mag_offset_uT", "mag_soft_iron"):  # the online iron learner's, with a magnetometer
+        if est.meta.get(name) is not None:
+            assert np.isfinite(est.meta[name]).all(), name
 
 
 def _adversarial_stream(rng: np.random.Generator, n: int):
