@@ -68,7 +68,7 @@ def test_gps_tilt_holds_inclination_in_sustained_45_deg_turn():
     plain = estimator.replay(t, gyro, f, mag_t_s=t, mag_uT=mag, config=_config())
     # The magnetometer here is exact (calibrated), so it is compared as a whole vector while
     # GPS keeps tilt (gps_mag_vector_ratio 1; the default 0.5 tolerates uncalibrated hard iron)
-    # and not learnt online: the learner's own error (0.37 uT here, learnt through the offset
+    # and not learnt online: the learner's own error (0.4 uT here, learnt through the offset
     # step) would tilt the whole-vector reference by its 0.4 deg.
     aided = estimator.replay(t, gyro, f, mag_t_s=t, mag_uT=mag, gps_t_s=gps_t, gps_pos_ned_m=gps_p,
                              gps_vel_ned_m_s=gps_v, config=_config(gps_mag_vector_ratio=1.0, mag_iron_memory_s=0.0))
