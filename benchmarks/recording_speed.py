@@ -50,7 +50,7 @@ def main() -> None:
         est, trace = estimator.replay_with_trace(
             meas.imu_t_s, meas.gyro_rad_s, meas.accel_m_s2, mag_t_s=meas.mag_t_s, mag_uT=meas.mag_uT, config=config
         )
-        est = dataclasses.replace(est, **trace)
+        est = dataclasses.replace(est, **{name: trace[name] for name in estimator.TRACE_NAMES})  # the Estimate's own
         errors = errors_of(truth, est)
         no_mag = estimator.replay(meas.imu_t_s, meas.gyro_rad_s, meas.accel_m_s2, config=config)
         runs = [("dcm", est, errors), ("dcm without mag", no_mag, errors_of(truth, no_mag))]

@@ -84,7 +84,7 @@ def test_real_turn_with_the_dcm_trace(tmp_path, turn_truth):
     config = estimator.DcmConfig(mag_declination_rad=meas.meta["mag_declination_rad"])
     est, trace = estimator.replay_with_trace(meas.imu_t_s, meas.gyro_rad_s, meas.accel_m_s2,
                                              mag_t_s=meas.mag_t_s, mag_uT=meas.mag_uT, config=config)
-    est = dataclasses.replace(est, **{k: v for k, v in trace.items() if k in {f.name for f in dataclasses.fields(Estimate)}})
+    est = dataclasses.replace(est, **{name: trace[name] for name in estimator.TRACE_NAMES})  # the Estimate's own
     path = write_recording(tmp_path / "run.rrd", "test-turn dcm seed 7", turn_truth, meas, est, errors_of(turn_truth, est))
     entities = recording_entities(path)
     assert {"/phases/turn", "/errors", "/world/estimate/body"} <= entities
