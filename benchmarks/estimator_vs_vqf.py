@@ -13,12 +13,12 @@ Run: .venv/bin/python benchmarks/estimator_vs_vqf.py [--samples 2000000] [--repe
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 import numpy as np
 
 import estimator
+from timing import best_of
 
 BROAD = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "broad"
 
@@ -43,15 +43,6 @@ def _data(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, str]:
     acc = np.tile([0.0, 0.0, -9.81], (n, 1)) + 0.05 * rng.standard_normal((n, 3))
     mag = np.tile([20.0, 0.0, 45.0], (n, 1)) + 0.3 * rng.standard_normal((n, 3))
     return gyr, acc, mag, rate, "synthetic motion"
-
-
-def _best(fn, repeat: int) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def main() -> None:
@@ -94,13 +85,13 @@ def main() -> None:
         return offlineVQF(gyr, acc, mag, dt)
 
     timings = {
-        "estimator.replay, 9-axis, double": _best(dcm("double"), args.repeat),
-        "estimator.replay, 9-axis, single": _best(dcm("single"), args.repeat),
-        "estimator.replay, 6-axis, double": _best(dcm_6d, args.repeat),
-        "estimator.replay, GPS+baro, double": _best(dcm_aided("double"), args.repeat),
-        "estimator.replay, GPS+baro, single": _best(dcm_aided("single"), args.repeat),
-        "vqf VQF.updateBatch, 9-axis": _best(vqf_forward, args.repeat),
-        "vqf offlineVQF, 9-axis": _best(vqf_offline, args.repeat),
+        "estimator.replay, 9-axis, double": best_of(dcm("double"), args.repeat),
+        "estimator.replay, 9-axis, single": best_of(dcm("single"), args.repeat),
+        "estimator.replay, 6-axis, double": best_of(dcm_6d, args.repeat),
+        "estimator.replay, GPS+baro, double": best_of(dcm_aided("double"), args.repeat),
+        "estimator.replay, GPS+baro, single": best_of(dcm_aided("single"), args.repeat),
+        "vqf VQF.updateBatch, 9-axis": best_of(vqf_forward, args.repeat),
+        "vqf offlineVQF, 9-axis": best_of(vqf_offline, args.repeat),
     }
     for name, seconds in timings.items():
         print(f"  {name:36s} {n / seconds / 1e6:7.2f} M samples/s  ({seconds * 1e3:7.1f} ms)")

@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import tempfile
-import time
 from pathlib import Path
 
 import estimator
@@ -23,17 +22,9 @@ from bench.score import errors_of
 from pipeline_vs_jsbsim import SCENARIO
 from reports.comparison_recording import write_comparison
 from reports.rerun_recording import write_recording
+from timing import best_of
 
 TARGET_S = 1.0
-
-
-def _best(fn, repeats: int) -> float:
-    best = float("inf")
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return best
 
 
 def main() -> None:
@@ -54,8 +45,8 @@ def main() -> None:
         errors = errors_of(truth, est)
         no_mag = estimator.replay(meas.imu_t_s, meas.gyro_rad_s, meas.accel_m_s2, config=config)
         runs = [("dcm", est, errors), ("dcm without mag", no_mag, errors_of(truth, no_mag))]
-        run_s = _best(lambda: write_recording(tmp / "run.rrd", "benchmark dcm", truth, meas, est, errors), args.repeats)
-        cmp_s = _best(lambda: write_comparison(tmp / "compare.rrd", "benchmark", truth, meas, runs), args.repeats)
+        run_s = best_of(lambda: write_recording(tmp / "run.rrd", "benchmark dcm", truth, meas, est, errors), args.repeats)
+        cmp_s = best_of(lambda: write_comparison(tmp / "compare.rrd", "benchmark", truth, meas, runs), args.repeats)
         run_mb, cmp_mb = ((tmp / f).stat().st_size / 1e6 for f in ("run.rrd", "compare.rrd"))
     duration = truth.t_s[-1] - truth.t_s[0]
     print(f"flight: {duration:.0f} s, {len(truth)} truth samples, {len(meas.imu_t_s)} IMU samples")
