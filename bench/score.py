@@ -141,25 +141,31 @@ def _offset_errors(measurements: Measurements, estimate: Estimate) -> dict[str, 
         if np.linalg.norm(true) > 0.01:  # below 1 mg a ratio says nothing
             out["accel_offset_error_end_ratio"] = err / float(np.linalg.norm(true))
     learnt = estimate.meta.get("mag_offset_uT")
+    soft = estimate.meta.get("mag_soft_iron")
+    if learnt is None and soft is None:
+        return out  # no online iron: not the DCM
+    # the online iron acts on readings the configured calibration already corrected
+    config = estimator.DcmConfig(**estimate.meta.get("config", {}))
     injected = measurements.injected_mag_offset_uT
     field = measurements.meta.get("earth_field_ned_uT")
     known = injected is not None and len(injected) and np.all(np.isfinite(injected))  # not in recordings
     if learnt is not None and known and field is not None:
-        # the online offset acts on readings the configured calibration already corrected
-        config = estimator.DcmConfig(**estimate.meta.get("config", {}))
         centre = config.sensor_axes_hard_iron_uT(learnt)
         out["mag_offset_error_end_ratio"] = float(np.linalg.norm(centre - _tail_mean(injected)) / np.linalg.norm(field))
-    soft = estimate.meta.get("mag_soft_iron")
     injected_soft = measurements.meta.get("injected", {}).get("mag_soft_iron")
     if soft is not None and injected_soft is not None:
-        # the whole correction, the online one behind the configured one, against the injected
-        # distortion's inverse; both to trace 3, as the field's scale is free
-        config = estimator.DcmConfig(**estimate.meta.get("config", {}))
-        total = np.asarray(soft, dtype=float) @ np.reshape(config.mag_soft_iron_matrix, (3, 3))
-        want = np.linalg.inv(np.asarray(injected_soft, dtype=float))
-        total, want = 3 * total / np.trace(total), 3 * want / np.trace(want)
-        out["mag_soft_iron_error_end_ratio"] = float(np.linalg.norm(total - want) / np.linalg.norm(want))
+        out["mag_soft_iron_error_end_ratio"] = soft_iron_error_ratio(soft, injected_soft, config)
     return out
+
+
+def soft_iron_error_ratio(learnt, injected_soft_iron, config: estimator.DcmConfig) -> float:
+    """Relative Frobenius distance of the whole soft-iron correction (the online ``learnt``
+    behind the one ``config`` loads) from the injected distortion's inverse, both scaled to
+    trace 3: the field's scale is free."""
+    total = np.asarray(learnt, dtype=float) @ np.reshape(config.mag_soft_iron_matrix, (3, 3))
+    want = np.linalg.inv(np.asarray(injected_soft_iron, dtype=float))
+    total, want = 3 * total / np.trace(total), 3 * want / np.trace(want)
+    return float(np.linalg.norm(total - want) / np.linalg.norm(want))
 
 
 def score(truth: Truth, measurements: Measurements, estimate: Estimate, errors: AttitudeErrors | None = None) -> Scores:

@@ -33,7 +33,7 @@ from bench.estimators import resolve
 from bench.magcal import MagCalibration, heading_error_deg, online_hard_iron_uT
 from bench.pipeline import get_measurements, get_truth
 from bench.scenario import load_scenario
-from bench.score import score
+from bench.score import score, soft_iron_error_ratio
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 TUMBLING_S = (20.0, 40.0, 60.0)
@@ -49,15 +49,11 @@ def _online_error_ratios(meas, config, after_s: np.ndarray) -> np.ndarray:
 
 
 def _soft_iron_error(meas, config, until_s: float) -> float:
-    """Relative Frobenius distance of the soft iron learnt by ``until_s`` from the injected
-    one's inverse, both scaled to trace 3 (the field's scale is free)."""
+    """The soft iron learnt by ``until_s`` against the injected one (``soft_iron_error_ratio``)."""
     imu, mag = meas.imu_t_s <= until_s, meas.mag_t_s <= until_s
     est = estimator.replay(meas.imu_t_s[imu], meas.gyro_rad_s[imu], meas.accel_m_s2[imu], mag_t_s=meas.mag_t_s[mag],
                            mag_uT=meas.mag_uT[mag], config=config)
-    learnt = np.asarray(est.meta["mag_soft_iron"])
-    want = np.linalg.inv(np.asarray(meas.meta["injected"]["mag_soft_iron"]))
-    learnt, want = 3 * learnt / np.trace(learnt), 3 * want / np.trace(want)
-    return float(np.linalg.norm(learnt - want) / np.linalg.norm(want))
+    return soft_iron_error_ratio(est.meta["mag_soft_iron"], meas.meta["injected"]["mag_soft_iron"], config)
 
 
 def _online(meas, rest_s: float, cal: MagCalibration, tumble: Path, cache_dir: Path | None) -> None:
