@@ -167,31 +167,11 @@ static void pair_equations(const dcm_iron *iron, const dcm_real m_uT[3], dcm_rea
         m1[i] = iron->anchor_uT[i] * inv_scale;
         m2[i] = m_uT[i] * inv_scale;
     }
-    for (int j = 0; j < 5; j++) {
-        basis_times(j, m2, e2);
-        basis_times(j, m1, e1);
-        turned_back(iron->turned, e1, turned);
-        for (int i = 0; i < 3; i++) {
-            J[i][j] = e2[i] - turned[i];
-        }
-    }
-    for (int k = 0; k < 3; k++) {
-        for (int i = 0; i < 3; i++) {
-            J[i][5 + k] = iron->turned[k][i] - (i == k ? DCM_REAL(1) : DCM_REAL(0));
-        }
-    }
-    turned_back(iron->turned, m1, turned);
+    /* u = (I + D) m - c at the current solution, for the magnitude row */
+    dcm_real u1[3], u2[3];
     for (int i = 0; i < 3; i++) {
-        y[i] = turned[i] - m2[i];
-    }
-    /* u = (I + D) m - c at the current solution */
-    dcm_real u1[3], u2[3], c[3];
-    for (int i = 0; i < 3; i++) {
-        c[i] = iron->solution[5 + i];
-    }
-    for (int i = 0; i < 3; i++) {
-        u1[i] = dcm_dot3(iron->matrix[i], m1) - c[i];
-        u2[i] = dcm_dot3(iron->matrix[i], m2) - c[i];
+        u1[i] = dcm_dot3(iron->matrix[i], m1) - iron->solution[5 + i];
+        u2[i] = dcm_dot3(iron->matrix[i], m2) - iron->solution[5 + i];
     }
     dcm_real n = dcm_norm3(u1) + dcm_norm3(u2);
     dcm_real w = n > DCM_REAL(0) ? MAGNITUDE_WEIGHT / n : DCM_REAL(0);
@@ -199,10 +179,21 @@ static void pair_equations(const dcm_iron *iron, const dcm_real m_uT[3], dcm_rea
     for (int j = 0; j < 5; j++) {
         basis_times(j, m2, e2);
         basis_times(j, m1, e1);
+        turned_back(iron->turned, e1, turned);
+        for (int i = 0; i < 3; i++) {
+            J[i][j] = e2[i] - turned[i];
+        }
         J[3][j] = DCM_REAL(2) * w * (dcm_dot3(u2, e2) - dcm_dot3(u1, e1));
     }
     for (int k = 0; k < 3; k++) {
+        for (int i = 0; i < 3; i++) {
+            J[i][5 + k] = iron->turned[k][i] - (i == k ? DCM_REAL(1) : DCM_REAL(0));
+        }
         J[3][5 + k] = DCM_REAL(2) * w * (u1[k] - u2[k]);
+    }
+    turned_back(iron->turned, m1, turned);
+    for (int i = 0; i < 3; i++) {
+        y[i] = turned[i] - m2[i];
     }
     for (int j = 0; j < N; j++) {
         predicted += J[3][j] * iron->solution[j];
