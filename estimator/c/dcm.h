@@ -270,8 +270,7 @@ typedef struct {
     dcm_real pending_turn_rad[3];     /* gyro rotation since the last reading, not yet in turned */
     dcm_real residual_ms;             /* recent pair residuals' mean square (scaled) */
     double anchor_t_s;
-    double solved_t_s;                /* when the correction was last solved for */
-    bool solved;
+    double solved_t_s;                /* when the correction was last solved for (after a pair) */
     bool have_anchor;
     bool soft_applied;                /* the turns spanned every axis: soft iron learnt too */
     uint32_t pairs, rejected_pairs;

@@ -419,10 +419,10 @@ void dcm_iron_observe(dcm_iron *iron, double t_s, const dcm_real m_uT[3], const 
         }
     }
     iron->pairs++;
-    if (iron->solved && t_s >= iron->solved_t_s && t_s - iron->solved_t_s < SOLVE_INTERVAL_S) {
+    /* the first pair is always solved for; from the second on, solved_t_s holds */
+    if (iron->pairs > 1 && t_s >= iron->solved_t_s && t_s - iron->solved_t_s < SOLVE_INTERVAL_S) {
         return;
     }
-    iron->solved = true;
     iron->solved_t_s = t_s;
     dcm_real x[N];
     bool soft;
