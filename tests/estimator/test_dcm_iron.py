@@ -8,6 +8,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import estimator
+from bench.score import soft_iron_error_ratio
 
 RATE_HZ = 200.0
 FIELD_NED_UT = np.array([20.0, 0.0, 45.0])
@@ -42,11 +43,8 @@ def _learnt(tumble, mag_uT, precision="double"):
     t, gyro, accel, mag_t, _ = tumble
     est = estimator.replay(t, gyro, accel, mag_t_s=mag_t, mag_uT=mag_uT, precision=precision)
     hard = np.asarray(est.meta["mag_offset_uT"])
-    soft = np.asarray(est.meta["mag_soft_iron"])
-    want = np.linalg.inv(SOFT)
-    soft, want = 3 * soft / np.trace(soft), 3 * want / np.trace(want)
-    field = np.linalg.norm(FIELD_NED_UT)
-    return np.linalg.norm(hard - HARD_UT) / field, np.linalg.norm(soft - want) / np.linalg.norm(want)
+    soft_ratio = soft_iron_error_ratio(est.meta["mag_soft_iron"], SOFT, estimator.DcmConfig())
+    return np.linalg.norm(hard - HARD_UT) / np.linalg.norm(FIELD_NED_UT), soft_ratio
 
 
 @pytest.mark.parametrize("precision", estimator.PRECISIONS)
