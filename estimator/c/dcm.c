@@ -136,6 +136,19 @@ bool dcm_settings_valid(const dcm_settings *s)
            s->gravity_filter_time_s >= 0;
 }
 
+/* A sensor's mean, low-passed: moves mean by k towards x and returns |x - mean|^2, the
+ * deviation from the mean before the step. */
+static dcm_real follow_mean(dcm_real mean[3], const dcm_real x[3], dcm_real k)
+{
+    dcm_real dev2 = DCM_REAL(0);
+    for (int i = 0; i < 3; i++) {
+        dcm_real dev = x[i] - mean[i];
+        dev2 += dev * dev;
+        mean[i] += k * dev;
+    }
+    return dev2;
+}
+
 /* Begin (again) the phase of raised gains that finds the attitude and gyro offset quickly. */
 static void begin_startup(dcm_state *state)
 {
@@ -892,15 +905,8 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
      * (a consumer part's turn-on offset without a boot calibration): a steady gyro is rest
      * too when the magnetometer's field holds still in body axes, which a steady turn (gyro
      * and accelerometer steady as well) does not. */
-    dcm_real dev2 = DCM_REAL(0), gyro_dev2 = DCM_REAL(0);
-    for (int i = 0; i < 3; i++) {
-        dcm_real dev = accel_m_s2[i] - state->accel_lp_m_s2[i];
-        dev2 += dev * dev;
-        state->accel_lp_m_s2[i] += k * dev;
-        dcm_real gyro_dev = gyro_rad_s[i] - state->gyro_lp_rad_s[i];
-        gyro_dev2 += gyro_dev * gyro_dev;
-        state->gyro_lp_rad_s[i] += k * gyro_dev;
-    }
+    dcm_real dev2 = follow_mean(state->accel_lp_m_s2, accel_m_s2, k);
+    dcm_real gyro_dev2 = follow_mean(state->gyro_lp_rad_s, gyro_rad_s, k);
     /* Rising with one filter time (turbulence is seen within a second, also from the start),
      * falling with five (a lull in turbulence is not quiet). */
     dcm_real noise_k = dev2 > state->accel_noise_lp_m2_s4 ? k : DCM_REAL(0.2) * k;
@@ -1110,13 +1116,7 @@ static void field_steadiness(dcm_state *state, const dcm_real m_uT[3], double dt
         return;
     }
     dcm_real k = (dcm_real)dt_s * state->inv_motion_time;
-    k = k > DCM_REAL(1) ? DCM_REAL(1) : k;
-    dcm_real dev2 = DCM_REAL(0);
-    for (int i = 0; i < 3; i++) {
-        dcm_real dev = m_uT[i] - lp[i];
-        dev2 += dev * dev;
-        lp[i] += k * dev;
-    }
+    dcm_real dev2 = follow_mean(lp, m_uT, k > DCM_REAL(1) ? DCM_REAL(1) : k);
     dcm_real tol = s->rest_rate_rad_s * s->motion_filter_time_s;
     state->mag_steady = dev2 <= tol * tol * dcm_dot3(lp, lp);
 }
