@@ -97,7 +97,13 @@ class DcmConfig:
     gps_max_interval_s: float = 1.0
     gps_gravity_trust_ratio: float = 0.05
     # Heading from the GPS acceleration vector without a magnetometer (full weight here).
-    gps_heading_accel_m_s2: float = 1.0
+    gps_heading_accel_m_s2: float = 3.0
+    # Without a magnetometer, heading taken once from the GPS course over ground at the first
+    # fix above this ground speed (a fixed-wing's nose follows its course, to within the crab
+    # angle); 0 never, as for a multirotor that may fly sideways. Then, in unaccelerated
+    # flight, the heading follows the course with this time constant (0: never).
+    gps_course_speed_m_s: float = 10.0
+    gps_course_time_s: float = 10.0
     # Weight of the vertical (heading) part of the GPS attitude error (1: the whole smallest
     # rotation), and of the magnetometer's whole-vector comparison while GPS keeps tilt
     # (0: heading only, as without GPS).
@@ -171,6 +177,8 @@ class DcmConfig:
             "accel_offset_limit_m_s2",
             "gravity_filter_time_s",
             "mag_iron_memory_s",
+            "gps_course_speed_m_s",
+            "gps_course_time_s",
         )
         positive = (
             "gravity_m_s2",

@@ -52,7 +52,9 @@ dcm_settings dcm_settings_default(void)
     s.gps_tilt_speed_m_s = DCM_REAL(3);
     s.gps_max_interval_s = DCM_REAL(1);
     s.gps_gravity_trust_ratio = DCM_REAL(0.05);
-    s.gps_heading_accel_m_s2 = DCM_REAL(1);
+    s.gps_heading_accel_m_s2 = DCM_REAL(3);
+    s.gps_course_speed_m_s = DCM_REAL(10);
+    s.gps_course_time_s = DCM_REAL(10);
     s.gps_heading_ratio = DCM_REAL(1);
     s.mag_iron_memory_s = DCM_REAL(120);
     s.mag_iron_min_turn_rad = DCM_REAL(0.52);
@@ -98,7 +100,7 @@ bool dcm_settings_valid(const dcm_settings *s)
         s->gps_reset_time_s,       s->baro_gain_per_s,           s->baro_offset_time_s,
         s->accel_offset_ki_per_s,  s->accel_offset_limit_m_s2,   s->gps_heading_ratio,
         s->gps_mag_vector_ratio,   s->mag_iron_memory_s,         s->gravity_filter_time_s,
-        s->mag_iron_min_turn_rad,
+        s->mag_iron_min_turn_rad,  s->gps_course_speed_m_s,      s->gps_course_time_s,
     };
     if (!dcm_all_finite(fields, (int)(sizeof fields / sizeof fields[0])) || !dcm_all_finite(s->mag_hard_iron_uT, 3) ||
         !dcm_all_finite(&s->mag_soft_iron_matrix[0][0], 9)) {
@@ -126,7 +128,8 @@ bool dcm_settings_valid(const dcm_settings *s)
            s->integral_error_limit_rad > 0 && s->gps_delay_s >= 0 &&
            s->gps_delay_s <= DCM_REAL((DCM_HISTORY_SIZE - 2) * DCM_HISTORY_INTERVAL_S) && s->gps_tilt_speed_m_s > 0 &&
            s->gps_max_interval_s > 0 && s->gps_gravity_trust_ratio >= 0 && s->gps_gravity_trust_ratio <= 1 &&
-           s->gps_heading_accel_m_s2 > 0 && s->gps_vel_gain_per_s >= 0 && s->gps_pos_gain_per_s >= 0 &&
+           s->gps_heading_accel_m_s2 > 0 && s->gps_course_speed_m_s >= 0 && s->gps_course_time_s >= 0 &&
+           s->gps_vel_gain_per_s >= 0 && s->gps_pos_gain_per_s >= 0 &&
            s->gps_pos_vel_gain_per_s2 >= 0 && s->gps_pos_gate_m > 0 && s->gps_vel_gate_m_s > 0 &&
            s->gps_gate_growth_m_s2 >= 0 && s->gps_reset_time_s >= 0 && s->baro_gain_per_s >= 0 &&
            s->baro_offset_time_s > 0 && s->accel_offset_ki_per_s >= 0 && s->accel_offset_limit_m_s2 >= 0 &&
@@ -445,7 +448,7 @@ static void navigate(dcm_state *state, const dcm_real f[3], dcm_real dt, double 
     }
     if (state->gps_tilt_active > DCM_REAL(0) &&
         t_s - state->last_gps_arrival_t_s > (double)(s->gps_max_interval_s + s->gps_delay_s)) {
-        state->gps_tilt_active = state->gps_heading_active = DCM_REAL(0); /* fixes stopped */
+        state->gps_tilt_active = DCM_REAL(0); /* fixes stopped */
     }
     dcm_history_entry *newest = &state->history[state->history_head];
     if (state->history_count == 0 || t_s - newest->t_s >= DCM_HISTORY_INTERVAL_S * 0.999 || t_s < newest->t_s) {
@@ -559,7 +562,7 @@ static void adjust_accel_offset(dcm_state *state, const dcm_real delta_earth[3])
  * interval T against the integrated specific force: reference dv_gps - g T, measurement
  * integral of R f over the same interval. Centripetal and linear accelerations are in both,
  * so their cross product is the attitude error alone (Premerlani's acceleration from GPS). */
-static void gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3], const dcm_real vel_ins[3], dcm_real T)
+static bool gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3], const dcm_real vel_ins[3], dcm_real T)
 {
     const dcm_settings *s = &state->settings;
     dcm_diagnostics *d = &state->diag;
@@ -572,9 +575,30 @@ static void gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3],
     meas[2] -= s->gravity_m_s2 * T;
     dcm_real nr = dcm_norm3(ref), nm = dcm_norm3(meas);
     if (!(nr > TINY) || !(nm > TINY)) {
-        return;
+        return false;
     }
     dcm_real speed = dcm_sqrt(vel[0] * vel[0] + vel[1] * vel[1]);
+    /* Course over ground against the heading of the body x axis (not with the nose near the
+     * vertical, whose heading is undefined). */
+    bool mag_recent = state->have_mag && t_meas - state->last_mag_t_s <= (double)s->gps_max_interval_s;
+    dcm_real nose = dcm_sqrt(state->R[0][0] * state->R[0][0] + state->R[1][0] * state->R[1][0]);
+    bool course_usable = !mag_recent && s->gps_course_speed_m_s > DCM_REAL(0) && speed >= s->gps_course_speed_m_s &&
+                         nose > DCM_REAL(0.1);
+    dcm_real course_error = DCM_REAL(0);
+    if (course_usable) {
+        dcm_real a = dcm_atan2(vel[1], vel[0]) - dcm_atan2(state->R[1][0], state->R[0][0]);
+        course_error = dcm_atan2(dcm_sin(a), dcm_cos(a));
+    }
+    if (course_usable && !state->heading_initialised && !state->have_mag) {
+        /* No heading yet, and none to come from a magnetometer: the body x axis is turned to
+         * the course. The interval measured so far was integrated with the old heading, so it
+         * corrects nothing. */
+        dcm_rotate_earth_z(state->R, course_error);
+        keep_orthonormal(state);
+        state->heading_initialised = true;
+        d->heading_resets++;
+        return true;
+    }
     dcm_real w = (speed - s->gps_tilt_speed_m_s) / s->gps_tilt_speed_m_s;
     w = w < DCM_REAL(0) ? DCM_REAL(0) : w > DCM_REAL(1) ? DCM_REAL(1) : w;
     /* Heading shows only in accelerated flight (straight flight, with course not heading in a
@@ -582,7 +606,6 @@ static void gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3],
     dcm_real nrh = dcm_sqrt(ref[0] * ref[0] + ref[1] * ref[1]), nmh = dcm_sqrt(meas[0] * meas[0] + meas[1] * meas[1]);
     dcm_real wh = nrh / (T * s->gps_heading_accel_m_s2);
     wh = (wh > DCM_REAL(1) ? DCM_REAL(1) : wh) * w;
-    bool mag_recent = state->have_mag && t_meas - state->last_mag_t_s <= (double)s->gps_max_interval_s;
     /* Without a magnetometer GPS is the heading reference: heading first, from the angle
      * between the horizontal parts, and the measurement turned by it before the tilt error
      * is taken. In a steady turn a heading error shifts the horizontal specific force
@@ -615,13 +638,12 @@ static void gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3],
      * itself (body z in a coordinated turn) show in neither vector: the magnetometer keeps
      * those. */
     e[2] = heading + (mag_recent ? e[2] * inv * s->gps_heading_ratio : DCM_REAL(0));
-    state->gps_heading_active = wh;
     d->gps_tilt_weight = w;
     d->gps_heading_weight = wh;
     d->gps_tilt_error_rad = dcm_sqrt(e[0] * e[0] + e[1] * e[1]);
     state->gps_tilt_active = w;
     if (!(w > DCM_REAL(0))) {
-        return;
+        return false;
     }
     dcm_real startup = startup_factor(state);
     dcm_real kp = s->gravity_kp_per_s * startup * w * T;
@@ -634,6 +656,16 @@ static void gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3],
     if (state->spin2_rad2_s2 <= state->spin_integral_limit2 && dcm_norm3(e) < s->integral_error_limit_rad) {
         integrate_bias(state, eb, s->gravity_ki_per_s2 * startup * w * T);
     }
+    if (course_usable && s->gps_course_time_s > DCM_REAL(0)) {
+        /* Unaccelerated flight without a magnetometer: nothing else bounds the heading's
+         * drift, so it follows the course, slowly (off by the crab angle in a crosswind). */
+        dcm_real k = (DCM_REAL(1) - wh) * T / s->gps_course_time_s;
+        k = k > DCM_REAL(1) ? DCM_REAL(1) : k;
+        for (int j = 0; j < 3; j++) {
+            state->pending_correction_rad[j] += k * course_error * state->R[2][j];
+        }
+    }
+    return false;
 }
 
 void dcm_update_gps(dcm_state *state, double t_avail_s, const dcm_real pos_ned_m[3], const dcm_real vel_ned_m_s[3])
@@ -652,6 +684,7 @@ void dcm_update_gps(dcm_state *state, double t_avail_s, const dcm_real pos_ned_m
         dp[i] = pos_ned_m[i] - pos_m[i];
         dv[i] = vel_ned_m_s[i] - vel_m[i];
     }
+    bool heading_taken = false;
     double since_arrival = t_avail_s - state->last_gps_arrival_t_s;
     state->last_gps_arrival_t_s = t_avail_s;
     if (!state->have_nav) {
@@ -709,7 +742,7 @@ void dcm_update_gps(dcm_state *state, double t_avail_s, const dcm_real pos_ned_m
         }
         dcm_real T = T_since > s->gps_max_interval_s ? s->gps_max_interval_s : T_since;
         if (state->have_prev_gps && T_since <= s->gps_max_interval_s) {
-            gps_attitude(state, t_meas, vel_ned_m_s, ins_m, T);
+            heading_taken = gps_attitude(state, t_meas, vel_ned_m_s, ins_m, T);
         }
         /* Complementary filter: velocity and position towards the fix, velocity also from the
          * position innovation; vertical position mostly from the barometer when there is one. */
@@ -750,7 +783,9 @@ accepted:
         }
     }
     state->last_gps_t_s = t_meas;
-    state->have_prev_gps = true;
+    /* After the heading was taken, the next interval starts with the next fix: this one's end
+     * was integrated partly with the old heading. */
+    state->have_prev_gps = !heading_taken;
     state_at(state, t_meas, ins_m, vel_m, pos_m);
     for (int i = 0; i < 3; i++) {
         state->prev_gps_vel_m_s[i] = vel_ned_m_s[i];

@@ -143,10 +143,20 @@ typedef struct {
     dcm_real gps_tilt_speed_m_s;         /* 3 */
     dcm_real gps_max_interval_s;         /* 1 */
     dcm_real gps_gravity_trust_ratio;    /* 0.05 */
-    /* Heading from the GPS acceleration vector (horizontal part): full weight once the
-     * horizontal acceleration over the fix interval reaches gps_heading_accel_m_s2; the
-     * magnetometer's heading trust is multiplied by one minus that weight meanwhile. */
-    dcm_real gps_heading_accel_m_s2;     /* 1 */
+    /* Heading from the GPS acceleration vector (horizontal part), without a magnetometer:
+     * full weight once the horizontal acceleration over the fix interval reaches
+     * gps_heading_accel_m_s2. */
+    dcm_real gps_heading_accel_m_s2;     /* 3 */
+    /* Without a magnetometer the heading starts unknown: it is taken outright from the GPS
+     * course over ground at the first fix above this ground speed (a fixed-wing flies its
+     * nose along its course, to within the crab angle), once, and refined in turns by the
+     * acceleration vector. 0 never (a multirotor, which may fly sideways). Above that speed,
+     * in unaccelerated flight (weight one minus the acceleration heading's), the heading then
+     * follows the course with time constant gps_course_time_s (0: never), which bounds its
+     * drift by the crab angle. With a magnetometer the course is not used: it would pull the
+     * heading off by the crab angle in a crosswind. */
+    dcm_real gps_course_speed_m_s;       /* 10 */
+    dcm_real gps_course_time_s;          /* 10 */
     /* Weight of the vertical (heading) part of the GPS attitude error: 1 applies the whole
      * smallest rotation (dropping part of it turns a heading error into a tilt error). */
     dcm_real gps_heading_ratio;          /* 1 */
@@ -223,7 +233,7 @@ typedef struct {
     uint32_t gap_count;               /* IMU intervals longer than max_dt_s */
     uint32_t renorm_exact_count;      /* rows too far from unit length for the Taylor step */
     uint32_t rebuild_count;           /* DCM beyond repair, rebuilt from accel (+ mag) */
-    uint32_t heading_resets;          /* heading set directly from the first usable mag sample */
+    uint32_t heading_resets;          /* heading set outright: first usable mag sample, or GPS course */
     uint32_t bias_clamped_count;      /* updates where the bias hit gyro_bias_limit_rad_s */
     uint32_t gravity_rejections;      /* IMU samples whose gravity reference was rejected */
     uint32_t heading_rejections;      /* mag samples rejected by angle */
@@ -346,7 +356,6 @@ typedef struct {
     dcm_real prev_vel_ins_m_s[3];
     dcm_real rejected_pos_m[3];       /* last rejected fix, for the consistency of a run */
     dcm_real gps_tilt_active;         /* GPS tilt weight while fixes keep coming */
-    dcm_real gps_heading_active;      /* GPS heading weight */
     dcm_real baro_offset_m;           /* baro altitude minus altitude (from GPS, or the first sample) */
     dcm_real baro_alt_m;              /* last baro altitude */
     dcm_iron mag_iron;                /* online hard and soft iron */

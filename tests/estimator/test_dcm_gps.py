@@ -195,20 +195,51 @@ def test_accel_offset_recovered_within_20_percent_after_120_s(offset):
 
 
 def test_heading_from_gps_without_magnetometer_in_crosswind():
-    # Heading 30 deg, a 15 m/s wind from the side: the course over ground is 13 deg off the
-    # heading, so "heading = course" would be wrong; the estimator starts at heading 0.
+    # Heading 30 deg, a 15 m/s wind from the side: the course over ground is 16.7 deg off the
+    # heading. The estimator starts at heading 0, takes the course at the first fix (the crab
+    # angle stays as its error through straight flight, which says nothing more) and finds
+    # the heading in the turn from the GPS acceleration.
     t, R, gyro, f, mag, pos, vel = _flight(150.0, 30.0, turn_start_s=60.0, yaw0_deg=30.0, wind_ned_m_s=(-7.5, 13.0, 0.0))
     gps_t, gps_p, gps_v = _gps(t, pos, vel)
-    course_deg = np.degrees(np.arctan2(vel[0, 1], vel[0, 0]))
-    est = estimator.replay(t, gyro, f, gps_t_s=gps_t, gps_pos_ned_m=gps_p, gps_vel_ned_m_s=gps_v, config=_config())
-    err = np.abs(np.degrees(heading_error_rad(est.R_body_to_ned, R)))
+    crab_deg = np.degrees(np.arctan2(vel[0, 1], vel[0, 0])) - 30.0
     straight, late = (t > 30) & (t < 60), t > 120
-    print(f"course {course_deg:.1f} deg, heading 30 deg; heading error straight {err[straight].mean():.1f} deg,"
-          f" after a turn {err[late].max():.2f} deg")
-    assert err[straight].min() > 20.0  # straight flight says nothing of heading
-    # 30 deg become about 1: what the transient leaves as a rotation about the specific force
-    # (body z in the steady turn), which neither GPS vector shows.
-    assert err[late].max() < 2.0
+    errors = {}
+    for course_speed in (10.0, 0.0):
+        cfg = _config(gps_course_speed_m_s=course_speed)
+        est = estimator.replay(t, gyro, f, gps_t_s=gps_t, gps_pos_ned_m=gps_p, gps_vel_ned_m_s=gps_v, config=cfg)
+        errors[course_speed] = np.abs(np.degrees(heading_error_rad(est.R_body_to_ned, R)))
+        assert est.meta["diagnostics"]["heading_resets"] == (1 if course_speed else 0)
+    err = errors[10.0]
+    print(f"crab {crab_deg:.1f} deg; heading error straight {err[straight].mean():.2f} deg (course never taken:"
+          f" {errors[0.0][straight].mean():.1f}), after a turn {err[late].max():.2f} deg")
+    # The readings are exact and straight flight gives the acceleration heading no weight:
+    # the error is the crab angle, to what the first fix's interpolated state leaves.
+    assert np.all(np.abs(err[straight] - crab_deg) < 0.1)
+    assert errors[0.0][straight].min() > 29.0  # without the course the initial 30 deg stay
+    # What the roll-in transient leaves as a rotation about the specific force (body z in the
+    # steady turn), which neither GPS vector shows: a fraction of a degree.
+    assert err[late].max() < 1.0
+
+
+def test_heading_follows_gps_course_without_magnetometer():
+    # Straight flight, no magnetometer, a gyro offset of 0.1 deg/s about body z that nothing
+    # else observes. Following the course with time constant tau is a first-order loop driven
+    # by a constant rate: its steady error is offset x tau, 1 deg at the default 10 s, where
+    # the heading would drift by 0.1 deg/s without it.
+    t, R, gyro, f, mag, pos, vel = _flight(300.0, 0.0, turn_start_s=1e9, yaw0_deg=40.0)
+    gyro = gyro + [0.0, 0.0, np.radians(0.1)]
+    gps_t, gps_p, gps_v = _gps(t, pos, vel)
+    late = t > 200.0
+    signed = {}
+    for tau in (10.0, 0.0):
+        est = estimator.replay(t, gyro, f, gps_t_s=gps_t, gps_pos_ned_m=gps_p, gps_vel_ned_m_s=gps_v,
+                               config=_config(gps_course_time_s=tau))
+        signed[tau] = np.degrees(heading_error_rad(est.R_body_to_ned, R))
+    print(f"heading error after 200 s: {np.abs(signed[10.0][late]).mean():.3f} deg following the course,"
+          f" {np.abs(signed[0.0][late]).mean():.1f} deg without")
+    # 0.05 deg: the fix-to-fix steps (0.2 s at 0.1 deg/s) about the steady value.
+    assert np.all(np.abs(np.abs(signed[10.0][late]) - 1.0) < 0.05)
+    assert np.abs(signed[0.0][late]).min() > 19.0  # 0.1 deg/s over 200 s and more
 
 
 def test_streaming_gps_and_baro_match_replay():

@@ -383,6 +383,34 @@ static void test_gps_jump_rejected(void)
     CHECK(dcm_get_diagnostics(&st).rejected_gps_samples == 1, "non-finite fix not rejected");
 }
 
+/* Without a magnetometer the heading is taken from the course over ground, once the ground
+ * speed reaches gps_course_speed_m_s: a level flight on course 135 deg, slow at first. */
+static void test_heading_from_gps_course(void)
+{
+    dcm_state st;
+    dcm_init(&st, NULL);
+    const double course = 135.0 * DEG;
+    dcm_real gyro[3] = {0, 0, 0}, f[3] = {0, 0, (dcm_real)-G}, rpy[3];
+    for (int k = 0; k <= 1000; k++) {
+        double t = k * 0.01, speed = t < 5.0 ? 5.0 : 20.0;
+        dcm_update_imu(&st, t, gyro, f);
+        if (k % 20 == 0 && t >= 0.11) {
+            dcm_real vel[3] = {(dcm_real)(speed * cos(course)), (dcm_real)(speed * sin(course)), 0};
+            dcm_real pos[3] = {vel[0] * (dcm_real)(t - 0.11), vel[1] * (dcm_real)(t - 0.11), 0};
+            dcm_update_gps(&st, t, pos, vel);
+        }
+        if (k == 490) {
+            dcm_get_euler(&st, rpy);
+            CHECK(fabs((double)rpy[2]) < 1e-6, "yaw %g deg taken below the course speed", (double)rpy[2] / DEG);
+        }
+    }
+    dcm_get_euler(&st, rpy);
+    /* The fixes are exact and the flight straight: the course is the heading to rounding. */
+    CHECK(fabs((double)rpy[2] - course) < 100 * EPS, "yaw %g deg, course 135", (double)rpy[2] / DEG);
+    CHECK(dcm_get_diagnostics(&st).heading_resets == 1, "heading taken %u times",
+          (unsigned)dcm_get_diagnostics(&st).heading_resets);
+}
+
 /* Barometer alone: ISA pressure for a 100 m climb moves the position 100 m up. */
 static void test_baro_altitude(void)
 {
@@ -644,6 +672,7 @@ int main(void)
     test_euler_and_quaternion_round_trip();
     test_gps_tilt_in_sustained_acceleration();
     test_gps_jump_rejected();
+    test_heading_from_gps_course();
     test_baro_altitude();
     test_mag_calibration_applied();
     test_lost_attitude_rejected_then_recovered();
