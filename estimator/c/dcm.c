@@ -602,10 +602,12 @@ static bool gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3],
     dcm_real w = (speed - s->gps_tilt_speed_m_s) / s->gps_tilt_speed_m_s;
     w = w < DCM_REAL(0) ? DCM_REAL(0) : w > DCM_REAL(1) ? DCM_REAL(1) : w;
     /* Heading shows only in accelerated flight (straight flight, with course not heading in a
-     * crosswind, says nothing): weight wh from the horizontal acceleration. */
+     * crosswind, says nothing): weight wh from the horizontal acceleration, as its square
+     * below gps_heading_accel_m_s2, where the direction of a small acceleration is mostly
+     * velocity noise and tilt error. */
     dcm_real nrh = dcm_sqrt(ref[0] * ref[0] + ref[1] * ref[1]), nmh = dcm_sqrt(meas[0] * meas[0] + meas[1] * meas[1]);
     dcm_real wh = nrh / (T * s->gps_heading_accel_m_s2);
-    wh = (wh > DCM_REAL(1) ? DCM_REAL(1) : wh) * w;
+    wh = (wh > DCM_REAL(1) ? DCM_REAL(1) : wh * wh) * w;
     /* Without a magnetometer GPS is the heading reference: heading first, from the angle
      * between the horizontal parts, and the measurement turned by it before the tilt error
      * is taken. In a steady turn a heading error shifts the horizontal specific force
@@ -648,13 +650,27 @@ static bool gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3],
     dcm_real startup = startup_factor(state);
     dcm_real kp = s->gravity_kp_per_s * startup * w * T;
     /* Earth-frame rotation kp e is the body-frame one R^T kp e, applied with the next propagation. */
-    dcm_real eb[3];
+    dcm_real eb[3], tilt_b[3];
     for (int j = 0; j < 3; j++) {
-        eb[j] = state->R[0][j] * e[0] + state->R[1][j] * e[1] + state->R[2][j] * e[2];
+        tilt_b[j] = state->R[0][j] * e[0] + state->R[1][j] * e[1];
+        eb[j] = tilt_b[j] + state->R[2][j] * e[2];
         state->pending_correction_rad[j] += kp * eb[j];
     }
-    if (state->spin2_rad2_s2 <= state->spin_integral_limit2 && dcm_norm3(e) < s->integral_error_limit_rad) {
-        integrate_bias(state, eb, s->gravity_ki_per_s2 * startup * w * T);
+    /* The integrator holds beyond integral_error_limit_rad of the low-passed error, not of
+     * each fix's: velocity noise enters as the difference of consecutive fixes' errors, which
+     * sums to nothing only if every fix is summed. Gating fix by fix on the noisy error drops
+     * some and lets the rest random-walk the offset (0.05 m/s of GPS velocity noise: 0.9 deg
+     * of tilt in straight flight, 0.09 so). Without a magnetometer the heading part is left
+     * out: GPS heading comes and goes with the acceleration, and learnt into the offset it
+     * drove the rotation about the specific force that a turn hides (the synthetic 45 deg
+     * turn with that noise: 13.6 deg of tilt, 0.2 without). */
+    dcm_real *elp = state->gps_error_lp_rad;
+    dcm_real kf = s->gravity_filter_time_s > T ? T / s->gravity_filter_time_s : DCM_REAL(1);
+    for (int j = 0; j < 3; j++) {
+        elp[j] += kf * (e[j] - elp[j]);
+    }
+    if (state->spin2_rad2_s2 <= state->spin_integral_limit2 && dcm_norm3(elp) < s->integral_error_limit_rad) {
+                integrate_bias(state, mag_recent ? eb : tilt_b, s->gravity_ki_per_s2 * startup * w * T);
     }
     if (course_usable && s->gps_course_time_s > DCM_REAL(0)) {
         /* Unaccelerated flight without a magnetometer: nothing else bounds the heading's

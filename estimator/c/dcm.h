@@ -356,6 +356,7 @@ typedef struct {
     dcm_real prev_vel_ins_m_s[3];
     dcm_real rejected_pos_m[3];       /* last rejected fix, for the consistency of a run */
     dcm_real gps_tilt_active;         /* GPS tilt weight while fixes keep coming */
+    dcm_real gps_error_lp_rad[3];     /* GPS attitude error (earth axes), low-passed: gates its integrator */
     dcm_real baro_offset_m;           /* baro altitude minus altitude (from GPS, or the first sample) */
     dcm_real baro_alt_m;              /* last baro altitude */
     dcm_iron mag_iron;                /* online hard and soft iron */
