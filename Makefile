@@ -51,8 +51,12 @@ c-test: install
 	$(VENV)/bin/cmake --build build/c
 	$(VENV)/bin/ctest --test-dir build/c --output-on-failure --no-tests=error
 
+# Every benchmark, each printing its figures beside its reference in one run; the suite
+# scaling one flies its own suites from an empty cache and takes longest.
+BENCHMARKS = estimator_vs_vqf broad_accuracy gps_aiding mag_calibration gyro_offset_at_rest \
+	recording_speed pipeline_vs_jsbsim suite_scaling
 bench: install
-	$(PY) benchmarks/pipeline_vs_jsbsim.py
+	@for b in $(BENCHMARKS); do echo "== benchmarks/$$b.py"; $(PY) benchmarks/$$b.py || exit 1; done
 
 clean:
 	rm -rf build $(RESULTS)

@@ -660,17 +660,18 @@ static bool gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3],
      * each fix's: velocity noise enters as the difference of consecutive fixes' errors, which
      * sums to nothing only if every fix is summed. Gating fix by fix on the noisy error drops
      * some and lets the rest random-walk the offset (0.05 m/s of GPS velocity noise: 0.9 deg
-     * of tilt in straight flight, 0.09 so). Without a magnetometer the heading part is left
-     * out: GPS heading comes and goes with the acceleration, and learnt into the offset it
-     * drove the rotation about the specific force that a turn hides (the synthetic 45 deg
-     * turn with that noise: 13.6 deg of tilt, 0.2 without). */
+     * of tilt in straight flight, against 0.09 gated on the low-passed error). Without a
+     * magnetometer the heading part is left out: GPS heading comes and goes with the
+     * acceleration, and learnt into the offset it drove the rotation about the specific
+     * force that a turn hides (the synthetic 45 deg turn with that noise: 13.6 deg of tilt,
+     * 0.2 without). */
     dcm_real *elp = state->gps_error_lp_rad;
     dcm_real kf = s->gravity_filter_time_s > T ? T / s->gravity_filter_time_s : DCM_REAL(1);
     for (int j = 0; j < 3; j++) {
         elp[j] += kf * (e[j] - elp[j]);
     }
     if (state->spin2_rad2_s2 <= state->spin_integral_limit2 && dcm_norm3(elp) < s->integral_error_limit_rad) {
-                integrate_bias(state, mag_recent ? eb : tilt_b, s->gravity_ki_per_s2 * startup * w * T);
+        integrate_bias(state, mag_recent ? eb : tilt_b, s->gravity_ki_per_s2 * startup * w * T);
     }
     if (course_usable && s->gps_course_time_s > DCM_REAL(0)) {
         /* Unaccelerated flight without a magnetometer: nothing else bounds the heading's
