@@ -3,11 +3,13 @@
 1. Inclination RMS in the sustained 45 deg bank turn (``bank-45-sustained``, 1.41 g along
    body z for two turns) for the DCM with GPS aiding, the DCM without it and VQF, all on the
    same Measurements, over several seeds; then the same with the tactical IMU profile, and
-   with its compass calibrated (the injected hard and soft iron given to the estimator), to
-   separate what the consumer parts cost from what the estimator does.
+   with its compass calibrated (the injected hard and soft iron given to the estimator) and
+   then its accelerometer too (turn-on offset, scale and misalignment removed), to separate
+   what the consumer parts cost from what the estimator does.
 2. The accelerometer offset the DCM ended with against the injected one.
 3. Horizontal position RMS against the GPS fixes' own error (from the first fix on).
-4. Horizontal position error at the end of the 30 s outage of ``gps-outage-turn``.
+4. Horizontal position error at the end of the 30 s outage of ``gps-outage-turn``, also with
+   the compass calibrated.
 
 Run: .venv/bin/python benchmarks/gps_aiding.py [--seeds 5 6 7 8] [--cache-dir build/cache]
 """
@@ -51,17 +53,29 @@ def _injected_calibration(meas: Measurements) -> MagCalibration:
                           0.0, 1.0, 1.0, 0, False, "injected")
 
 
+def _accel_calibrated(meas: Measurements) -> Measurements:
+    """The readings a perfect six-position calibration of this unit would leave: its turn-on
+    offset, scale and misalignment removed, its drift with temperature kept."""
+    inj = meas.meta["injected"]
+    gain = np.asarray(inj["accel_gain_matrix"])
+    fixed = np.linalg.solve(gain, (meas.accel_m_s2 - np.asarray(inj["accel_turn_on_bias_m_s2"])).T).T
+    return dataclasses.replace(meas, accel_m_s2=fixed)
+
+
 def inclination_table(seeds: list[int], cache: Cache) -> None:
-    print("bank-45-sustained, inclination RMS (deg): dcm (GPS aided) / dcm-no-gps / vqf")
+    print("bank-45-sustained, inclination RMS (deg): dcm (GPS aided) / dcm-no-gps / vqf;"
+          " the DCM with the compass, then also the accelerometer, calibrated (aided / no GPS)")
     for profile in (None, "tactical"):
         for seed in seeds:
             truth, meas = _flight("bank-45-sustained", seed, cache, profile)
             row = [_rms_deg(errors_of(truth, resolve(spec)[1](meas)).inclination_rad) for spec in ("dcm", "dcm-no-gps", "vqf")]
             cal = _injected_calibration(meas)
-            calibrated = [_rms_deg(errors_of(truth, _dcm(meas, use_gps=gps, mag_calibration=cal)).inclination_rad) for gps in (True, False)]
+            both = _accel_calibrated(meas)
+            calibrated = [_rms_deg(errors_of(truth, _dcm(m, use_gps=gps, mag_calibration=cal)).inclination_rad)
+                          for m in (meas, both) for gps in (True, False)]
             label = f"{profile or 'consumer'} seed {seed}"
-            print(f"  {label:18s} {row[0]:6.2f} / {row[1]:6.2f} / {row[2]:6.2f}    compass calibrated: "
-                  f"{calibrated[0]:5.2f} / {calibrated[1]:5.2f}")
+            print(f"  {label:18s} {row[0]:6.2f} / {row[1]:6.2f} / {row[2]:6.2f}    compass: "
+                  f"{calibrated[0]:5.2f} / {calibrated[1]:5.2f}    and accelerometer: {calibrated[2]:5.2f} / {calibrated[3]:5.2f}")
 
 
 def offsets_and_position(seeds: list[int], cache: Cache) -> None:
@@ -86,11 +100,14 @@ def outage(seeds: list[int], cache: Cache) -> None:
     for seed in seeds:
         truth, meas = _flight("gps-outage-turn", seed, cache)
         start_s, end_s = load_scenario(SCENARIOS / "gps-outage-turn.toml")[0].sensors.gps_outages[0]
-        est = resolve("dcm")[1](meas)
-        pos = np.stack([np.interp(est.t_s, truth.t_s, truth.pos_ned_m[:, i]) for i in range(3)], axis=1)
-        err = np.linalg.norm(est.pos_ned_m[:, :2] - pos[:, :2], axis=1)
-        i0, i1 = np.searchsorted(est.t_s, [start_s, end_s])
-        print(f"  seed {seed}: {err[i0]:.1f} at the start, {err[i1 - 1]:.1f} at the end")
+        pos = np.stack([np.interp(meas.imu_t_s, truth.t_s, truth.pos_ned_m[:, i]) for i in range(3)], axis=1)
+        i0, i1 = np.searchsorted(meas.imu_t_s, [start_s, end_s])
+        drift = []
+        for est in (resolve("dcm")[1](meas), _dcm(meas, mag_calibration=_injected_calibration(meas))):
+            err = np.linalg.norm(est.pos_ned_m[:, :2] - pos[:, :2], axis=1)
+            drift.append((err[i0], err[i1 - 1]))
+        print(f"  seed {seed}: {drift[0][0]:.1f} at the start, {drift[0][1]:.1f} at the end"
+              f"    compass calibrated: {drift[1][0]:.1f}, {drift[1][1]:.1f}")
 
 
 def main() -> None:
