@@ -56,7 +56,8 @@ c-test: install
 BENCHMARKS = estimator_vs_vqf broad_accuracy gps_aiding mag_calibration gyro_offset_at_rest \
 	recording_speed pipeline_vs_jsbsim suite_scaling
 bench: install
-	@for b in $(BENCHMARKS); do echo "== benchmarks/$$b.py"; $(PY) benchmarks/$$b.py || exit 1; done
+	@failed=""; for b in $(BENCHMARKS); do echo "== benchmarks/$$b.py"; $(PY) benchmarks/$$b.py || failed="$$failed $$b"; done; \
+	if [ -n "$$failed" ]; then echo "benchmarks that failed:$$failed"; exit 1; fi
 
 clean:
 	rm -rf build $(RESULTS)

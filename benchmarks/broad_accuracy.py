@@ -28,7 +28,14 @@ import time
 import numpy as np
 
 import estimator
-from bench.replay_backend import DEFAULT_DATA_DIR, broad_errors_deg, broad_trials, estimate_from_enu_quaternions, load_broad
+from bench.replay_backend import (
+    DEFAULT_DATA_DIR,
+    ReplayError,
+    broad_errors_deg,
+    broad_trials,
+    estimate_from_enu_quaternions,
+    load_broad,
+)
 from contracts import Estimate, Measurements
 
 DEFAULT_DATA = DEFAULT_DATA_DIR / "broad"
@@ -57,9 +64,13 @@ def main() -> None:
     parser.add_argument("--precision", choices=estimator.PRECISIONS, default="double")
     args = parser.parse_args()
 
+    try:
+        trials = broad_trials(args.data)
+    except ReplayError as exc:
+        raise SystemExit(f"broad_accuracy: {exc} (the BROAD trials; --data names their folder)") from None
     rows = {"dcm": [], "vqf": []}
     print(f"{'trial':36s} {'filter':6s} {'total':>7s} {'heading':>8s} {'incl':>7s} {'(offset removed)':>17s}")
-    for path in broad_trials(args.data):
+    for path in trials:
         truth, meas = load_broad(path)
         for label, fn in (("dcm", lambda m: run_dcm(m, precision=args.precision)), ("vqf", run_vqf)):
             t0 = time.perf_counter()

@@ -160,6 +160,7 @@ static void begin_startup(dcm_state *state)
     state->heading_startup_elapsed_s = state->settings.startup_time_s;
     state->diag.gravity_recovering = state->diag.heading_recovering = false;
     state->diag.startups++;
+    state->gps_error_lp_rad[0] = state->gps_error_lp_rad[1] = state->gps_error_lp_rad[2] = DCM_REAL(0);
 }
 
 bool dcm_init(dcm_state *state, const dcm_settings *settings)
@@ -449,6 +450,7 @@ static void navigate(dcm_state *state, const dcm_real f[3], dcm_real dt, double 
     if (state->gps_tilt_active > DCM_REAL(0) &&
         t_s - state->last_gps_arrival_t_s > (double)(s->gps_max_interval_s + s->gps_delay_s)) {
         state->gps_tilt_active = DCM_REAL(0); /* fixes stopped */
+        state->gps_error_lp_rad[0] = state->gps_error_lp_rad[1] = state->gps_error_lp_rad[2] = DCM_REAL(0);
     }
     dcm_history_entry *newest = &state->history[state->history_head];
     if (state->history_count == 0 || t_s - newest->t_s >= DCM_HISTORY_INTERVAL_S * 0.999 || t_s < newest->t_s) {
@@ -558,11 +560,45 @@ static void adjust_accel_offset(dcm_state *state, const dcm_real delta_earth[3])
     }
 }
 
+/* Turn the estimate about the earth vertical by angle_rad: the DCM and the filter states kept
+ * in earth axes, so that they still describe the same body afterwards. */
+static void turn_heading(dcm_state *state, dcm_real angle_rad)
+{
+    dcm_rotate_earth_z(state->R, angle_rad);
+    keep_orthonormal(state);
+    dcm_real c = dcm_cos(angle_rad), sn = dcm_sin(angle_rad);
+    dcm_real *earth[] = {state->turn_rate_lp_rad_s, state->accel_dir_lp, state->gravity_lp_m_s2,
+                         state->accel_dir_anchor, state->gps_error_lp_rad};
+    for (int k = 0; k < (int)(sizeof earth / sizeof earth[0]); k++) {
+        dcm_real north = earth[k][0], east = earth[k][1];
+        earth[k][0] = c * north - sn * east;
+        earth[k][1] = sn * north + c * east;
+    }
+}
+
+/* The course over ground less the heading of the body x axis, wrapped to +-pi, where the
+ * course may stand for heading: no magnetometer of late, ground speed at least
+ * gps_course_speed_m_s, the nose not near the vertical (where its heading is undefined). */
+static bool course_error(const dcm_state *state, double t_meas, const dcm_real vel[3], dcm_real *error_rad)
+{
+    const dcm_settings *s = &state->settings;
+    bool mag_recent = state->have_mag && t_meas - state->last_mag_t_s <= (double)s->gps_max_interval_s;
+    dcm_real speed = dcm_sqrt(vel[0] * vel[0] + vel[1] * vel[1]);
+    dcm_real nose = dcm_sqrt(state->R[0][0] * state->R[0][0] + state->R[1][0] * state->R[1][0]);
+    if (mag_recent || !(s->gps_course_speed_m_s > DCM_REAL(0)) || !(speed >= s->gps_course_speed_m_s) ||
+        !(nose > DCM_REAL(0.1))) {
+        return false;
+    }
+    dcm_real a = dcm_atan2(vel[1], vel[0]) - dcm_atan2(state->R[1][0], state->R[0][0]);
+    *error_rad = dcm_atan2(dcm_sin(a), dcm_cos(a));
+    return true;
+}
+
 /* Tilt (and, without a magnetometer, heading) from the change of GPS velocity over the fix
  * interval T against the integrated specific force: reference dv_gps - g T, measurement
  * integral of R f over the same interval. Centripetal and linear accelerations are in both,
  * so their cross product is the attitude error alone (Premerlani's acceleration from GPS). */
-static bool gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3], const dcm_real vel_ins[3], dcm_real T)
+static void gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3], const dcm_real vel_ins[3], dcm_real T)
 {
     const dcm_settings *s = &state->settings;
     dcm_diagnostics *d = &state->diag;
@@ -575,30 +611,11 @@ static bool gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3],
     meas[2] -= s->gravity_m_s2 * T;
     dcm_real nr = dcm_norm3(ref), nm = dcm_norm3(meas);
     if (!(nr > TINY) || !(nm > TINY)) {
-        return false;
+        return;
     }
     dcm_real speed = dcm_sqrt(vel[0] * vel[0] + vel[1] * vel[1]);
-    /* Course over ground against the heading of the body x axis (not with the nose near the
-     * vertical, whose heading is undefined). */
     bool mag_recent = state->have_mag && t_meas - state->last_mag_t_s <= (double)s->gps_max_interval_s;
-    dcm_real nose = dcm_sqrt(state->R[0][0] * state->R[0][0] + state->R[1][0] * state->R[1][0]);
-    bool course_usable = !mag_recent && s->gps_course_speed_m_s > DCM_REAL(0) && speed >= s->gps_course_speed_m_s &&
-                         nose > DCM_REAL(0.1);
-    dcm_real course_error = DCM_REAL(0);
-    if (course_usable) {
-        dcm_real a = dcm_atan2(vel[1], vel[0]) - dcm_atan2(state->R[1][0], state->R[0][0]);
-        course_error = dcm_atan2(dcm_sin(a), dcm_cos(a));
-    }
-    if (course_usable && !state->heading_initialised && !state->have_mag) {
-        /* No heading yet, and none to come from a magnetometer: the body x axis is turned to
-         * the course. The interval measured so far was integrated with the old heading, so it
-         * corrects nothing. */
-        dcm_rotate_earth_z(state->R, course_error);
-        keep_orthonormal(state);
-        state->heading_initialised = true;
-        d->heading_resets++;
-        return true;
-    }
+    bool heading_unknown = !state->heading_initialised && !state->have_mag;
     dcm_real w = (speed - s->gps_tilt_speed_m_s) / s->gps_tilt_speed_m_s;
     w = w < DCM_REAL(0) ? DCM_REAL(0) : w > DCM_REAL(1) ? DCM_REAL(1) : w;
     /* Heading shows only in accelerated flight (straight flight, with course not heading in a
@@ -618,15 +635,26 @@ static bool gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3],
      * hard iron.) */
     dcm_real share = mag_recent ? DCM_REAL(0) : DCM_REAL(1);
     dcm_real heading = DCM_REAL(0);
-    if (share > DCM_REAL(0) && wh > DCM_REAL(0) && nmh > TINY) {
+    if (share > DCM_REAL(0) && nrh > TINY && nmh > TINY && (wh > DCM_REAL(0) || heading_unknown)) {
         dcm_real inv_h = DCM_REAL(1) / (nrh * nmh);
         dcm_real sin_h = (meas[0] * ref[1] - meas[1] * ref[0]) * inv_h;
         dcm_real cos_h = (meas[0] * ref[0] + meas[1] * ref[1]) * inv_h;
-        dcm_real angle = share * wh * dcm_atan2(sin_h, cos_h);
-        dcm_real c = dcm_cos(angle), sn = dcm_sin(angle);
-        dcm_real x = c * meas[0] - sn * meas[1], y = sn * meas[0] + c * meas[1];
-        meas[0] = x;
-        meas[1] = y;
+        dcm_real full = dcm_atan2(sin_h, cos_h);
+        if (heading_unknown) {
+            /* No heading yet (a take-off run below gps_course_speed_m_s): all of the
+             * horizontal mismatch is heading, and the reference is turned into the estimate's
+             * earth axes, where the tilt error is applied, whatever the angle. */
+            dcm_real c = dcm_cos(full), sn = dcm_sin(full);
+            dcm_real x = c * ref[0] + sn * ref[1], y = -sn * ref[0] + c * ref[1];
+            ref[0] = x;
+            ref[1] = y;
+        } else {
+            dcm_real angle = share * wh * full;
+            dcm_real c = dcm_cos(angle), sn = dcm_sin(angle);
+            dcm_real x = c * meas[0] - sn * meas[1], y = sn * meas[0] + c * meas[1];
+            meas[0] = x;
+            meas[1] = y;
+        }
         heading = share * wh * s->gps_heading_ratio *
                   (cos_h < DCM_REAL(0) ? (sin_h < DCM_REAL(0) ? DCM_REAL(-1) : DCM_REAL(1)) : sin_h);
     }
@@ -644,8 +672,19 @@ static bool gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3],
     d->gps_heading_weight = wh;
     d->gps_tilt_error_rad = dcm_sqrt(e[0] * e[0] + e[1] * e[1]);
     state->gps_tilt_active = w;
+    dcm_real course_rad;
+    if (s->gps_course_time_s > DCM_REAL(0) && course_error(state, t_meas, vel, &course_rad)) {
+        /* Unaccelerated flight without a magnetometer: nothing else bounds the heading's
+         * drift, so it follows the course, slowly (off by the crab angle in a crosswind, and
+         * by a yaw gyro offset times gps_course_time_s, which is not learnt from it). */
+        dcm_real k = (DCM_REAL(1) - wh) * T / s->gps_course_time_s;
+        k = k > DCM_REAL(1) ? DCM_REAL(1) : k;
+        for (int j = 0; j < 3; j++) {
+            state->pending_correction_rad[j] += k * course_rad * state->R[2][j];
+        }
+    }
     if (!(w > DCM_REAL(0))) {
-        return false;
+        return;
     }
     dcm_real startup = startup_factor(state);
     dcm_real kp = s->gravity_kp_per_s * startup * w * T;
@@ -659,12 +698,13 @@ static bool gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3],
     /* The integrator holds beyond integral_error_limit_rad of the low-passed error, not of
      * each fix's: velocity noise enters as the difference of consecutive fixes' errors, which
      * sums to nothing only if every fix is summed. Gating fix by fix on the noisy error drops
-     * some and lets the rest random-walk the offset (0.05 m/s of GPS velocity noise: 0.9 deg
-     * of tilt in straight flight, against 0.09 gated on the low-passed error). Without a
-     * magnetometer the heading part is left out: GPS heading comes and goes with the
-     * acceleration, and learnt into the offset it drove the rotation about the specific
-     * force that a turn hides (the synthetic 45 deg turn with that noise: 13.6 deg of tilt,
-     * 0.2 without). */
+     * some and lets the rest random-walk the offset (0.05 m/s of GPS velocity noise: 0.3-1.2
+     * deg of tilt RMS in straight flight over six noise draws, against 0.08-0.09 gated on the
+     * low-passed error). Without a magnetometer the heading part is left out (though it counts
+     * in the gate: while the heading is still being found, as the crab angle in a turn, tilt
+     * is not learnt either): GPS heading comes and goes with the acceleration, and learnt
+     * into the offset it drives the rotation about the specific force that a turn hides (the
+     * synthetic 45 deg turn with that noise: 1.9-5.2 deg of tilt RMS, 0.04-0.16 without). */
     dcm_real *elp = state->gps_error_lp_rad;
     dcm_real kf = s->gravity_filter_time_s > T ? T / s->gravity_filter_time_s : DCM_REAL(1);
     for (int j = 0; j < 3; j++) {
@@ -673,16 +713,6 @@ static bool gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3],
     if (state->spin2_rad2_s2 <= state->spin_integral_limit2 && dcm_norm3(elp) < s->integral_error_limit_rad) {
         integrate_bias(state, mag_recent ? eb : tilt_b, s->gravity_ki_per_s2 * startup * w * T);
     }
-    if (course_usable && s->gps_course_time_s > DCM_REAL(0)) {
-        /* Unaccelerated flight without a magnetometer: nothing else bounds the heading's
-         * drift, so it follows the course, slowly (off by the crab angle in a crosswind). */
-        dcm_real k = (DCM_REAL(1) - wh) * T / s->gps_course_time_s;
-        k = k > DCM_REAL(1) ? DCM_REAL(1) : k;
-        for (int j = 0; j < 3; j++) {
-            state->pending_correction_rad[j] += k * course_error * state->R[2][j];
-        }
-    }
-    return false;
 }
 
 void dcm_update_gps(dcm_state *state, double t_avail_s, const dcm_real pos_ned_m[3], const dcm_real vel_ned_m_s[3])
@@ -701,7 +731,6 @@ void dcm_update_gps(dcm_state *state, double t_avail_s, const dcm_real pos_ned_m
         dp[i] = pos_ned_m[i] - pos_m[i];
         dv[i] = vel_ned_m_s[i] - vel_m[i];
     }
-    bool heading_taken = false;
     double since_arrival = t_avail_s - state->last_gps_arrival_t_s;
     state->last_gps_arrival_t_s = t_avail_s;
     if (!state->have_nav) {
@@ -759,7 +788,7 @@ void dcm_update_gps(dcm_state *state, double t_avail_s, const dcm_real pos_ned_m
         }
         dcm_real T = T_since > s->gps_max_interval_s ? s->gps_max_interval_s : T_since;
         if (state->have_prev_gps && T_since <= s->gps_max_interval_s) {
-            heading_taken = gps_attitude(state, t_meas, vel_ned_m_s, ins_m, T);
+            gps_attitude(state, t_meas, vel_ned_m_s, ins_m, T);
         }
         /* Complementary filter: velocity and position towards the fix, velocity also from the
          * position innovation; vertical position mostly from the barometer when there is one. */
@@ -786,6 +815,17 @@ void dcm_update_gps(dcm_state *state, double t_avail_s, const dcm_real pos_ned_m
     }
 accepted:
     state->have_rejected_gps = false;
+    dcm_real course_rad;
+    if (!state->heading_initialised && !state->have_mag && course_error(state, t_meas, vel_ned_m_s, &course_rad)) {
+        /* No heading yet, and none to come from a magnetometer: the body x axis is turned to
+         * the course. What was integrated before with the old heading compares with no fix:
+         * the next interval starts after this instant. */
+        turn_heading(state, course_rad);
+        state->heading_initialised = true;
+        d->heading_resets++;
+        state->gps_fresh_after_s = state->last_imu_t_s;
+        state->gps_fresh_pending = true;
+    }
     d->dead_reckoning_s = DCM_REAL(0);
     if (state->have_baro) {
         /* Baro offset: calibrated slowly against GPS altitude, set at once by the first fix. */
@@ -800,9 +840,8 @@ accepted:
         }
     }
     state->last_gps_t_s = t_meas;
-    /* After the heading was taken, the next interval starts with the next fix: this one's end
-     * was integrated partly with the old heading. */
-    state->have_prev_gps = !heading_taken;
+    state->have_prev_gps = !(state->gps_fresh_pending && t_meas < state->gps_fresh_after_s);
+    state->gps_fresh_pending = state->gps_fresh_pending && !state->have_prev_gps;
     state_at(state, t_meas, ins_m, vel_m, pos_m);
     for (int i = 0; i < 3; i++) {
         state->prev_gps_vel_m_s[i] = vel_ned_m_s[i];
@@ -1222,8 +1261,7 @@ void dcm_update_mag(dcm_state *state, double t_s, const dcm_real mag_raw_uT[3])
     if (!state->heading_initialised) {
         /* First usable field after levelling: take its heading outright, rather than
          * converging from an arbitrary zero heading. */
-        dcm_rotate_earth_z(state->R, s->mag_declination_rad - dcm_atan2(east, north));
-        keep_orthonormal(state);
+        turn_heading(state, s->mag_declination_rad - dcm_atan2(east, north));
         state->heading_initialised = true;
         d->heading_resets++;
         return;
@@ -1329,6 +1367,7 @@ void dcm_set_dcm(dcm_state *state, const dcm_real *R_body_to_ned)
     state->attitude_initialised = true;
     state->heading_initialised = true;
     state->pending_correction_rad[0] = state->pending_correction_rad[1] = state->pending_correction_rad[2] = DCM_REAL(0);
+    state->gps_error_lp_rad[0] = state->gps_error_lp_rad[1] = state->gps_error_lp_rad[2] = DCM_REAL(0);
     keep_orthonormal(state);
 }
 

@@ -123,7 +123,9 @@ typedef struct {
     dcm_real accel_noise_ref_m_s2;       /* 1.5 */
     /* The gravity integrator learns only while the error is below this angle: an offset the
      * loop is following leaves an error of offset / kp (a few tenths of a degree), while a
-     * sudden sustained acceleration (a take-off run: 0.1-0.25 g, 6-14 deg) shows as a larger one. */
+     * sudden sustained acceleration (a take-off run: 0.1-0.25 g, 6-14 deg) shows as a larger one.
+     * The GPS tilt integrator holds beyond it too, on its error low-passed over
+     * gravity_filter_time_s (0: each fix's own, which lets velocity noise walk the offset). */
     dcm_real integral_error_limit_rad;   /* 0.05 (3 deg) */
     /* The gravity reference is the specific force in earth axes, low-passed with this time
      * constant, its filter turned with every correction of the DCM (in the frame of the gyro
@@ -145,16 +147,19 @@ typedef struct {
     dcm_real gps_gravity_trust_ratio;    /* 0.05 */
     /* Heading from the GPS acceleration vector (horizontal part), without a magnetometer:
      * full weight once the horizontal acceleration over the fix interval reaches
-     * gps_heading_accel_m_s2. */
+     * gps_heading_accel_m_s2, the square of the ratio below it (the direction of a small
+     * acceleration is mostly velocity noise and tilt error). */
     dcm_real gps_heading_accel_m_s2;     /* 3 */
     /* Without a magnetometer the heading starts unknown: it is taken outright from the GPS
-     * course over ground at the first fix above this ground speed (a fixed-wing flies its
-     * nose along its course, to within the crab angle), once, and refined in turns by the
-     * acceleration vector. 0 never (a multirotor, which may fly sideways). Above that speed,
-     * in unaccelerated flight (weight one minus the acceleration heading's), the heading then
-     * follows the course with time constant gps_course_time_s (0: never), which bounds its
-     * drift by the crab angle. With a magnetometer the course is not used: it would pull the
-     * heading off by the crab angle in a crosswind. */
+     * course over ground at the first accepted fix at or above this ground speed (a
+     * fixed-wing flies its nose along its course, to within the crab angle), once, and
+     * refined in turns by the acceleration vector. At or above that speed, in unaccelerated
+     * flight (weight one minus the acceleration heading's), the heading then follows the
+     * course with time constant gps_course_time_s (0: never): its error is bounded by the
+     * crab angle plus a yaw gyro offset times gps_course_time_s (the offset is not learnt
+     * from the course). gps_course_speed_m_s 0: the course is never used (a multirotor, which
+     * may fly sideways). With a magnetometer whose readings came within gps_max_interval_s
+     * the course is not used: it would pull the heading off by the crab angle in a crosswind. */
     dcm_real gps_course_speed_m_s;       /* 10 */
     dcm_real gps_course_time_s;          /* 10 */
     /* Weight of the vertical (heading) part of the GPS attitude error: 1 applies the whole
@@ -336,7 +341,7 @@ typedef struct {
     double last_imu_t_s;
     double last_mag_t_s;
     bool attitude_initialised;        /* levelled from the first accelerometer sample */
-    bool heading_initialised;         /* heading set from a magnetometer (or by the caller) */
+    bool heading_initialised;         /* heading set from a magnetometer, the GPS course or by the caller */
     bool have_imu_time;
     bool have_mag;
     bool have_accel_ned;
@@ -357,6 +362,8 @@ typedef struct {
     dcm_real rejected_pos_m[3];       /* last rejected fix, for the consistency of a run */
     dcm_real gps_tilt_active;         /* GPS tilt weight while fixes keep coming */
     dcm_real gps_error_lp_rad[3];     /* GPS attitude error (earth axes), low-passed: gates its integrator */
+    double gps_fresh_after_s;         /* after the heading was taken: GPS intervals start from here */
+    bool gps_fresh_pending;
     dcm_real baro_offset_m;           /* baro altitude minus altitude (from GPS, or the first sample) */
     dcm_real baro_alt_m;              /* last baro altitude */
     dcm_iron mag_iron;                /* online hard and soft iron */

@@ -93,17 +93,21 @@ def _straight(duration_s=120.0):
     return _flight(duration_s, 0.0, turn_start_s=1e9)
 
 
-def test_gps_velocity_noise_does_not_random_walk_the_tilt():
-    # Exact IMU and magnetometer, GPS velocity with the consumer receiver's 0.05 m/s of white
-    # noise horizontally. Each fix's tilt error is the difference of two fixes' noise over
-    # g T: about 2 deg, which the proportional path (0.04 of it per fix) smooths to about
+@pytest.mark.parametrize("use_mag", [True, False])
+def test_gps_velocity_noise_does_not_random_walk_the_tilt(use_mag):
+    # Exact IMU (and magnetometer), GPS velocity with the consumer receiver's 0.05 m/s of
+    # white noise horizontally. Each fix's tilt error is the difference of two fixes' noise
+    # over g T: about 2 deg, which the proportional path (0.04 of it per fix) smooths to about
     # 0.1 deg. Summed into the offset only when each fix's own error was small, the noise
-    # random-walked the offset instead: 0.9 deg in straight flight.
+    # random-walked the offset instead: 0.3-1.2 deg RMS in straight flight over six noise
+    # draws. Without a magnetometer, GPS heading summed into the offset as well drove the
+    # turn's hidden rotation: 1.9-5.2 deg RMS in the turn.
     t, R, gyro, f, mag, pos, vel = _flight(150.0, 45.0, turn_start_s=100.0)
     gps_t, gps_p, gps_v = _gps(t, pos, vel)
     gps_v = gps_v + 0.05 * np.random.default_rng(1).standard_normal(gps_v.shape) * [1.0, 1.0, 0.0]
-    est = estimator.replay(t, gyro, f, mag_t_s=t, mag_uT=mag, gps_t_s=gps_t, gps_pos_ned_m=gps_p,
-                           gps_vel_ned_m_s=gps_v, config=_config())
+    streams = dict(mag_t_s=t, mag_uT=mag) if use_mag else {}
+    est = estimator.replay(t, gyro, f, **streams, gps_t_s=gps_t, gps_pos_ned_m=gps_p, gps_vel_ned_m_s=gps_v,
+                           config=_config())
     inc = _inclination_deg(est.R_body_to_ned, R)
     straight, turn = (t > 30) & (t < 100), t > 110
     rms = lambda x: float(np.sqrt(np.mean(x**2)))  # noqa: E731
@@ -239,6 +243,25 @@ def test_heading_from_gps_without_magnetometer_in_crosswind():
     # z in the steady turn), which neither GPS vector shows, and which drifts slowly there (the
     # heading is corrected but not integrated without a magnetometer): 4.4 deg of the 16.7.
     assert err[late].max() < 5.0
+
+
+def test_course_used_only_without_a_recent_magnetometer():
+    # Straight flight at heading 30 deg in a crosswind: the course is 16.7 deg off. An exact
+    # magnetometer keeps the heading, and the course is not used while its readings come;
+    # once they stop (at 40 s), the heading follows the course (time constant 10 s).
+    t, R, gyro, f, mag, pos, vel = _flight(120.0, 0.0, turn_start_s=1e9, yaw0_deg=30.0, wind_ned_m_s=(-7.5, 13.0, 0.0))
+    gps_t, gps_p, gps_v = _gps(t, pos, vel)
+    crab_deg = np.degrees(np.arctan2(vel[0, 1], vel[0, 0])) - 30.0
+    until = t < 40.0
+    est = estimator.replay(t, gyro, f, mag_t_s=t[until], mag_uT=mag[until], gps_t_s=gps_t, gps_pos_ned_m=gps_p,
+                           gps_vel_ned_m_s=gps_v, config=_config())
+    err = np.degrees(heading_error_rad(est.R_body_to_ned, R))
+    with_mag, after = (t > 10) & (t < 40), t > 100
+    print(f"heading error with the magnetometer {np.abs(err[with_mag]).max():.3f} deg, 60 s after it stopped"
+          f" {np.abs(err[after]).mean():.2f} deg (crab {crab_deg:.1f})")
+    assert np.abs(err[with_mag]).max() < 0.1  # exact readings; the course would pull 16.7 deg
+    # 60 s are six time constants: within 0.3 % of the crab angle, 0.05 deg.
+    assert np.all(np.abs(np.abs(err[after]) - crab_deg) < 0.1)
 
 
 def test_heading_follows_gps_course_without_magnetometer():
