@@ -806,8 +806,10 @@ void dcm_update_gps(dcm_state *state, double t_avail_s, const dcm_real pos_ned_m
         }
         shift_navigation(state, cv, cp);
         /* Accelerometer offset: a horizontal velocity innovation that persists is an offset
-         * (the barometer takes care of the vertical, GPS vertical velocity without it). */
-        if (T_since <= s->gps_max_interval_s) {
+         * (the barometer takes care of the vertical, GPS vertical velocity without it); not
+         * while the heading is still unknown, when it is mostly the heading's. */
+        bool heading_unknown = !state->heading_initialised && !state->have_mag;
+        if (T_since <= s->gps_max_interval_s && !heading_unknown) {
             dcm_real k = -s->accel_offset_ki_per_s * T;
             dcm_real delta[3] = {k * dv[0], k * dv[1], state->have_baro ? DCM_REAL(0) : k * dv[2]};
             adjust_accel_offset(state, delta);

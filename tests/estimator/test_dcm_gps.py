@@ -264,6 +264,43 @@ def test_course_used_only_without_a_recent_magnetometer():
     assert np.all(np.abs(np.abs(err[after]) - crab_deg) < 0.1)
 
 
+def _takeoff_run(heading_deg: float, accel_m_s2: float = 2.0, start_s: float = 15.0, duration_s: float = 50.0):
+    """Level, at rest, then accelerating along the heading to 25 m/s: exact IMU and GPS."""
+    n = int(duration_s * RATE_HZ) + 1
+    t = np.arange(n) / RATE_HZ
+    speed = np.minimum(accel_m_s2 * np.clip(t - start_s, 0.0, None), 25.0)
+    accel = np.where((t > start_s) & (speed < 25.0), accel_m_s2, 0.0)
+    yaw = np.radians(heading_deg)
+    along = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+    R = Rotation.from_euler("ZYX", [yaw, 0.0, 0.0]).as_matrix()
+    f = np.column_stack([accel * along[0], accel * along[1], np.full(n, -G_M_S2)]) @ R
+    dist = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) / RATE_HZ)])
+    gps_t, _, _ = _gps(t, np.zeros((n, 3)), np.zeros((n, 3)))
+    idx = np.searchsorted(t, gps_t - DELAY_S)
+    est = estimator.replay(t, np.zeros((n, 3)), f, gps_t_s=gps_t, gps_pos_ned_m=dist[idx, None] * along,
+                           gps_vel_ned_m_s=speed[idx, None] * along, config=_config())
+    return t, est, np.repeat(R[None], n, axis=0)
+
+
+def test_takeoff_run_with_unknown_heading_costs_no_tilt():
+    # No magnetometer: the estimate starts at heading 0, the runway points 180 deg. Below
+    # gps_course_speed_m_s the whole horizontal mismatch of the GPS acceleration is heading,
+    # so an unknown heading tilts the estimate no more than a known one does (the tilt left is
+    # gravity fooled by the acceleration before GPS tilt weighs in, at 3-6 m/s); the course
+    # sets the heading at 10 m/s, and the accelerometer offset is not learnt from the wrong
+    # heading's velocity innovation meanwhile (it used to leave 1.4 deg of tilt).
+    t, known, R_known = _takeoff_run(0.0)
+    t, unknown, R_unknown = _takeoff_run(180.0)
+    tilt_known = _inclination_deg(known.R_body_to_ned, R_known)
+    tilt_unknown = _inclination_deg(unknown.R_body_to_ned, R_unknown)
+    heading_err = np.abs(np.degrees(heading_error_rad(unknown.R_body_to_ned, R_unknown)))
+    print(f"tilt max {tilt_unknown.max():.2f} deg (heading known: {tilt_known.max():.2f}), at the end"
+          f" {tilt_unknown[-1]:.2f} ({tilt_known[-1]:.2f}); heading error at the end {heading_err[-1]:.2f} deg")
+    assert abs(tilt_unknown.max() - tilt_known.max()) < 0.1
+    assert tilt_unknown[-1] < 0.3 and heading_err[-1] < 0.5  # the transient's remains, 20 s on
+    assert unknown.meta["diagnostics"]["heading_resets"] == 1
+
+
 def test_heading_follows_gps_course_without_magnetometer():
     # Straight flight, no magnetometer, a gyro offset of 0.1 deg/s about body z that nothing
     # else observes. Following the course with time constant tau is a first-order loop driven
