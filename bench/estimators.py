@@ -150,7 +150,7 @@ _BUILTIN: dict[str, EstimatorFn] = {
 _DESCRIPTIONS = {
     "dcm": "the DCM estimator, default configuration",
     "dcm-single": "the DCM estimator, single-precision build (as flight controllers run it)",
-    "dcm-no-mag": "the DCM estimator without the magnetometer",
+    "dcm-no-mag": "the DCM estimator without the magnetometer (heading from GPS: course over ground, acceleration in turns)",
     "dcm-no-gps": "the DCM estimator without GPS and barometer aiding (attitude from gravity and magnetometer only)",
     "vqf": "VQF (Laidig and Seel 2023), 9-axis, package defaults",
     "fusion": "x-io Fusion AHRS, its examples' settings",
