@@ -240,9 +240,9 @@ def test_heading_from_gps_without_magnetometer_in_crosswind():
     assert np.all(np.abs(err[straight] - crab_deg) < 0.1)
     assert errors[0.0][straight].min() > 29.0  # without the course the initial 30 deg stay
     # What the roll-in from the crab angle leaves as a rotation about the specific force (body
-    # z in the steady turn), which neither GPS vector shows, and which drifts slowly there (the
-    # heading is corrected but not integrated without a magnetometer): 4.4 deg of the 16.7.
-    assert err[late].max() < 5.0
+    # z in the steady turn), which neither GPS vector shows: 0.8 deg of the 16.7 (half as much
+    # again allowed; learning the tilt part at full gain in the turn left 4.4).
+    assert err[late].max() < 1.2
 
 
 def test_course_used_only_without_a_recent_magnetometer():
