@@ -55,7 +55,8 @@ def _injected_calibration(meas: Measurements) -> MagCalibration:
 
 def _accel_calibrated(meas: Measurements) -> Measurements:
     """The readings a perfect six-position calibration of this unit would leave: its turn-on
-    offset, scale and misalignment removed, its drift with temperature kept."""
+    offset, scale and misalignment removed; its drift (temperature, bias instability, random
+    walk) kept."""
     inj = meas.meta["injected"]
     gain = np.asarray(inj["accel_gain_matrix"])
     fixed = np.linalg.solve(gain, (meas.accel_m_s2 - np.asarray(inj["accel_turn_on_bias_m_s2"])).T).T

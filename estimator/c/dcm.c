@@ -560,6 +560,18 @@ static void adjust_accel_offset(dcm_state *state, const dcm_real delta_earth[3])
     }
 }
 
+/* Without a magnetometer, before the course has given the heading (and only where the course
+ * may: gps_course_speed_m_s > 0). */
+static bool heading_unknown(const dcm_state *state)
+{
+    return !state->heading_initialised && !state->have_mag && state->settings.gps_course_speed_m_s > DCM_REAL(0);
+}
+
+/* A horizontal GPS acceleration (low-passed over gravity_filter_time_s) is taken as sustained
+ * from SUSTAINED_ACCEL_M_S2, fully from twice it: 0.05 m/s of velocity noise at 5 Hz leaves
+ * about 0.07 m/s^2 after that low-pass, a take-off run 1-3 m/s^2. */
+#define SUSTAINED_ACCEL_M_S2 DCM_REAL(0.35)
+
 /* Turn the estimate about the earth vertical by angle_rad: the DCM and the filter states kept
  * in earth axes, so that they still describe the same body afterwards. */
 static void turn_heading(dcm_state *state, dcm_real angle_rad)
@@ -615,7 +627,12 @@ static void gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3],
     }
     dcm_real speed = dcm_sqrt(vel[0] * vel[0] + vel[1] * vel[1]);
     bool mag_recent = state->have_mag && t_meas - state->last_mag_t_s <= (double)s->gps_max_interval_s;
-    bool heading_unknown = !state->heading_initialised && !state->have_mag;
+    bool unknown = heading_unknown(state);
+    /* The horizontal GPS acceleration, low-passed: velocity noise averages out of it. */
+    dcm_real *alp = state->gps_accel_lp_m_s2;
+    dcm_real ka = s->gravity_filter_time_s > T ? T / s->gravity_filter_time_s : DCM_REAL(1);
+    alp[0] += ka * (ref[0] / T - alp[0]);
+    alp[1] += ka * (ref[1] / T - alp[1]);
     dcm_real w = (speed - s->gps_tilt_speed_m_s) / s->gps_tilt_speed_m_s;
     w = w < DCM_REAL(0) ? DCM_REAL(0) : w > DCM_REAL(1) ? DCM_REAL(1) : w;
     /* Heading shows only in accelerated flight (straight flight, with course not heading in a
@@ -635,16 +652,20 @@ static void gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3],
      * hard iron.) */
     dcm_real share = mag_recent ? DCM_REAL(0) : DCM_REAL(1);
     dcm_real heading = DCM_REAL(0);
-    if (share > DCM_REAL(0) && nrh > TINY && nmh > TINY && (wh > DCM_REAL(0) || heading_unknown)) {
+    if (share > DCM_REAL(0) && nrh > TINY && nmh > TINY && (wh > DCM_REAL(0) || unknown)) {
         dcm_real inv_h = DCM_REAL(1) / (nrh * nmh);
         dcm_real sin_h = (meas[0] * ref[1] - meas[1] * ref[0]) * inv_h;
         dcm_real cos_h = (meas[0] * ref[0] + meas[1] * ref[1]) * inv_h;
         dcm_real full = dcm_atan2(sin_h, cos_h);
-        if (heading_unknown) {
+        if (unknown) {
             /* No heading yet (a take-off run below gps_course_speed_m_s): all of the
-             * horizontal mismatch is heading, and the reference is turned into the estimate's
-             * earth axes, where the tilt error is applied, whatever the angle. */
-            dcm_real c = dcm_cos(full), sn = dcm_sin(full);
+             * horizontal mismatch of a sustained acceleration is heading, and the reference is
+             * turned into the estimate's earth axes, where the tilt error is applied, whatever
+             * the angle. Not of velocity noise: turned onto the measurement, its magnitude
+             * would add up along it into a tilt (2.7 deg in slow flight). */
+            dcm_real sustained = (dcm_sqrt(alp[0] * alp[0] + alp[1] * alp[1]) - SUSTAINED_ACCEL_M_S2) / SUSTAINED_ACCEL_M_S2;
+            sustained = sustained < DCM_REAL(0) ? DCM_REAL(0) : sustained > DCM_REAL(1) ? DCM_REAL(1) : sustained;
+            dcm_real c = dcm_cos(sustained * full), sn = dcm_sin(sustained * full);
             dcm_real x = c * ref[0] + sn * ref[1], y = -sn * ref[0] + c * ref[1];
             ref[0] = x;
             ref[1] = y;
@@ -756,6 +777,21 @@ void dcm_update_gps(dcm_state *state, double t_avail_s, const dcm_real pos_ned_m
         goto accepted;
     }
     {
+        if (t_meas < state->last_gps_t_s - (double)s->gps_max_interval_s) {
+            /* The clock went back: the fix restarts position and velocity, as a re-acquisition
+             * does (waiting for the old time to come again would leave GPS unused as long).
+             * Against the current state: the history holds the old clock's times. */
+            dcm_real since = (dcm_real)(state->last_imu_t_s - t_meas);
+            since = since > DCM_REAL(0) ? since : DCM_REAL(0);
+            for (int i = 0; i < 3; i++) {
+                dv[i] = vel_ned_m_s[i] - state->vel_ned_m_s[i];
+                dp[i] = pos_ned_m[i] + vel_ned_m_s[i] * since - state->pos_ned_m[i];
+            }
+            shift_navigation(state, dv, dp);
+            d->gps_resets++;
+            d->gps_updates++;
+            goto accepted;
+        }
         dcm_real T_since = (dcm_real)(t_meas - state->last_gps_t_s);
         T_since = T_since > DCM_REAL(0) ? T_since : DCM_REAL(0);
         dcm_real np = dcm_norm3(dp), nv = dcm_norm3(dv);
@@ -820,12 +856,11 @@ void dcm_update_gps(dcm_state *state, double t_avail_s, const dcm_real pos_ned_m
         }
         shift_navigation(state, cv, cp);
         /* Accelerometer offset: a horizontal velocity innovation that persists is an offset
-         * (the barometer takes care of the vertical, GPS vertical velocity without it); not
-         * while the heading is still unknown, when it is mostly the heading's. */
-        bool heading_unknown = !state->heading_initialised && !state->have_mag;
-        if (T_since <= s->gps_max_interval_s && !heading_unknown) {
-            dcm_real k = -s->accel_offset_ki_per_s * T;
-            dcm_real delta[3] = {k * dv[0], k * dv[1], state->have_baro ? DCM_REAL(0) : k * dv[2]};
+         * (the barometer takes care of the vertical, GPS vertical velocity without it); the
+         * horizontal not while the heading is still unknown, when it is mostly the heading's. */
+        if (T_since <= s->gps_max_interval_s) {
+            dcm_real k = -s->accel_offset_ki_per_s * T, kh = heading_unknown(state) ? DCM_REAL(0) : k;
+            dcm_real delta[3] = {kh * dv[0], kh * dv[1], state->have_baro ? DCM_REAL(0) : k * dv[2]};
             adjust_accel_offset(state, delta);
         }
     }
@@ -837,6 +872,12 @@ accepted:
          * the course. What was integrated before with the old heading compares with no fix:
          * the next interval starts after this instant. */
         turn_heading(state, course_rad);
+        /* The heading corrections still pending were for the old heading. */
+        dcm_real *pending = state->pending_correction_rad, h = dcm_dot3(pending, state->R[2]);
+        for (int j = 0; j < 3; j++) {
+            pending[j] -= h * state->R[2][j];
+            state->gps_error_lp_rad[j] = DCM_REAL(0);
+        }
         state->heading_initialised = true;
         d->heading_resets++;
         state->gps_fresh_after_s = state->last_imu_t_s;
@@ -949,6 +990,8 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
     state->last_imu_t_s = t_s;
     if (!(dt_s > 0.0)) {
         d->nonpositive_dt_count++;
+        /* No GPS interval spans a clock that went back. */
+        state->have_prev_gps = state->gps_fresh_pending = false;
         return;
     }
     if (dt_s > (double)s->max_dt_s) {

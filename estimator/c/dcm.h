@@ -362,8 +362,9 @@ typedef struct {
     dcm_real rejected_pos_m[3];       /* last rejected fix, for the consistency of a run */
     dcm_real gps_tilt_active;         /* GPS tilt weight while fixes keep coming */
     dcm_real gps_error_lp_rad[3];     /* GPS attitude error (earth axes), low-passed: gates its integrator */
-    double gps_fresh_after_s;         /* after the heading was taken: GPS intervals start from here */
-    bool gps_fresh_pending;
+    double gps_fresh_after_s;         /* after the heading was taken: GPS intervals start from here, */
+    bool gps_fresh_pending;           /* until a fix measured after it has come */
+    dcm_real gps_accel_lp_m_s2[2];    /* horizontal GPS acceleration (NED), low-passed */
     dcm_real baro_offset_m;           /* baro altitude minus altitude (from GPS, or the first sample) */
     dcm_real baro_alt_m;              /* last baro altitude */
     dcm_iron mag_iron;                /* online hard and soft iron */
@@ -433,9 +434,11 @@ dcm_diagnostics dcm_get_diagnostics(const dcm_state *state);
 /* One GPS fix, available at t_avail_s (the IMU having reached it), measured gps_delay_s
  * earlier: position in NED (m, from any fixed origin) and velocity in NED (m/s). Corrects
  * tilt (from the change of velocity over the fix interval against the integrated specific
- * force), heading (without a magnetometer, when accelerating), the accelerometer offset,
+ * force), heading (without a magnetometer: taken from the course over ground, then following
+ * it in straight flight and the acceleration vector in turns), the accelerometer offset,
  * velocity and position, each against the buffered state at the measurement time. A fix
- * failing the innovation gates is rejected and counted. */
+ * failing the innovation gates is rejected and counted; a fix measured well before the last
+ * one (a clock gone back) restarts position and velocity. */
 void dcm_update_gps(dcm_state *state, double t_avail_s, const dcm_real pos_ned_m[3],
                     const dcm_real vel_ned_m_s[3]);
 

@@ -459,6 +459,33 @@ enum {
     TRACE_ACCEL_OFFSET_X, TRACE_COLUMNS = TRACE_ACCEL_OFFSET_X + 3
 };
 
+/* Streams merged by time, in clock epochs: a clock that goes back by more than max_dt_s (a
+ * restart) begins a new epoch in its own stream. A sample is due once the IMU has reached its
+ * time in the same epoch, or at once when the IMU is in a later one; without epochs a clock
+ * that went back in every stream would pass all the later samples in one go. */
+typedef struct {
+    double prev_t;
+    int epoch;
+} clock_epoch;
+
+static int epoch_of(const clock_epoch *c, double t, double jump_s)
+{
+    return c->epoch + (isfinite(t) && isfinite(c->prev_t) && t < c->prev_t - jump_s ? 1 : 0);
+}
+
+static void advance(clock_epoch *c, double t, double jump_s)
+{
+    c->epoch = epoch_of(c, t, jump_s);
+    c->prev_t = isfinite(t) ? t : c->prev_t;
+}
+
+/* Whether a sample at t_s (non-finite: at once, for the core to reject) is due. */
+static bool due(const clock_epoch *stream, double t_s, const clock_epoch *imu, double imu_t_s, double jump_s)
+{
+    int e = epoch_of(stream, t_s, jump_s);
+    return e < imu->epoch || (e == imu->epoch && !(t_s > imu_t_s));
+}
+
 static PyObject *replay(PyObject *Py_UNUSED(module), PyObject *args, PyObject *kwargs)
 {
     static char *kwlist[] = {"settings", "imu_t_s", "gyro_rad_s", "accel_m_s2", "mag_t_s", "mag_uT", "out_R",
@@ -549,8 +576,11 @@ static PyObject *replay(PyObject *Py_UNUSED(module), PyObject *args, PyObject *k
     dcm_init(&state, &settings);
     Py_BEGIN_ALLOW_THREADS
     Py_ssize_t j = 0, jg = 0, jb = 0;
+    const double jump_s = (double)settings.max_dt_s;
+    clock_epoch imu_clock = {NAN, 0}, mag_clock = {NAN, 0}, gps_clock = {NAN, 0}, baro_clock = {NAN, 0};
     for (Py_ssize_t i = 0; i < n; i++) {
         double t = imu_t[i];
+        advance(&imu_clock, t, jump_s);
 #ifdef DCM_SINGLE_PRECISION
         dcm_real g[3], a[3], R[9], q[4], rpy[3], bias[3];
         to_real3(&gyro[3 * i], g);
@@ -559,11 +589,13 @@ static PyObject *replay(PyObject *Py_UNUSED(module), PyObject *args, PyObject *k
 #else
         dcm_update_imu(&state, t, &gyro[3 * i], &accel[3 * i]);
 #endif
-        /* Merge the streams by time: a mag sample joins once the DCM has reached its time, so
-         * one taken with this IMU sample is compared with the attitude at that same instant.
-         * A non-finite mag time is passed on at once, for the core to reject. */
+        /* Merge the streams by time (in clock epochs, see due()): a mag sample joins once the
+         * DCM has reached its time, so one taken with this IMU sample is compared with the
+         * attitude at that same instant. A non-finite time is passed on at once, for the core
+         * to reject. */
         if (isfinite(t)) {
-            while (j < n_mag && !(mag_t[j] > t)) {
+            while (j < n_mag && due(&mag_clock, mag_t[j], &imu_clock, t, jump_s)) {
+                advance(&mag_clock, mag_t[j], jump_s);
 #ifdef DCM_SINGLE_PRECISION
                 dcm_real m[3];
                 to_real3(&mag[3 * j], m);
@@ -574,7 +606,8 @@ static PyObject *replay(PyObject *Py_UNUSED(module), PyObject *args, PyObject *k
                 j++;
             }
             /* GPS by arrival time (the core looks back gps_delay_s itself), baro by its own. */
-            while (jg < n_gps && !(gps_t[jg] > t)) {
+            while (jg < n_gps && due(&gps_clock, gps_t[jg], &imu_clock, t, jump_s)) {
+                advance(&gps_clock, gps_t[jg], jump_s);
 #ifdef DCM_SINGLE_PRECISION
                 dcm_real gp[3], gv[3];
                 to_real3(&gps_pos[3 * jg], gp);
@@ -585,7 +618,8 @@ static PyObject *replay(PyObject *Py_UNUSED(module), PyObject *args, PyObject *k
 #endif
                 jg++;
             }
-            while (jb < n_baro && !(baro_t[jb] > t)) {
+            while (jb < n_baro && due(&baro_clock, baro_t[jb], &imu_clock, t, jump_s)) {
+                advance(&baro_clock, baro_t[jb], jump_s);
                 dcm_update_baro(&state, baro_t[jb], (dcm_real)baro_p[jb]);
                 jb++;
             }

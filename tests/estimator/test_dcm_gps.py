@@ -261,7 +261,7 @@ def test_course_used_only_without_a_recent_magnetometer():
           f" {np.abs(err[after]).mean():.2f} deg (crab {crab_deg:.1f})")
     assert np.abs(err[with_mag]).max() < 0.1  # exact readings; the course would pull 16.7 deg
     # 60 s are six time constants: within 0.3 % of the crab angle, 0.05 deg.
-    assert np.all(np.abs(np.abs(err[after]) - crab_deg) < 0.1)
+    assert np.all(np.abs(err[after] - crab_deg) < 0.1)  # est - true: turned onto the course
 
 
 def _takeoff_run(heading_deg: float, accel_m_s2: float = 2.0, start_s: float = 15.0, duration_s: float = 50.0):
@@ -297,8 +297,44 @@ def test_takeoff_run_with_unknown_heading_costs_no_tilt():
     print(f"tilt max {tilt_unknown.max():.2f} deg (heading known: {tilt_known.max():.2f}), at the end"
           f" {tilt_unknown[-1]:.2f} ({tilt_known[-1]:.2f}); heading error at the end {heading_err[-1]:.2f} deg")
     assert abs(tilt_unknown.max() - tilt_known.max()) < 0.1
-    assert tilt_unknown[-1] < 0.3 and heading_err[-1] < 0.5  # the transient's remains, 20 s on
+    # What the onset's transient leaves 20 s on; the heading is the course (exact fixes, and
+    # the corrections pending for the old heading are dropped at the turn).
+    assert tilt_unknown[-1] < 0.3 and heading_err[-1] < 0.05
     assert unknown.meta["diagnostics"]["heading_resets"] == 1
+
+
+@pytest.mark.parametrize("speed_m_s, course_speed_m_s", [(8.0, 10.0), (50.0, 0.0)])
+def test_gps_velocity_noise_while_the_heading_is_unknown(speed_m_s, course_speed_m_s):
+    # No magnetometer and no heading from the course yet: slow flight below
+    # gps_course_speed_m_s, or a vehicle that never takes it (0). The horizontal GPS
+    # acceleration is then velocity noise only; turned onto the measurement as if it were
+    # heading, its magnitude added up along it into 2.7 deg of tilt.
+    t, R, gyro, f, mag, pos, vel = _flight(120.0, 0.0, turn_start_s=1e9, speed_m_s=speed_m_s)
+    gps_t, gps_p, gps_v = _gps(t, pos, vel)
+    gps_v = gps_v + 0.05 * np.random.default_rng(1).standard_normal(gps_v.shape) * [1.0, 1.0, 0.0]
+    est = estimator.replay(t, gyro, f, gps_t_s=gps_t, gps_pos_ned_m=gps_p, gps_vel_ned_m_s=gps_v,
+                           config=_config(gps_course_speed_m_s=course_speed_m_s))
+    inc = _inclination_deg(est.R_body_to_ned, R)[t > 20.0]
+    print(f"{speed_m_s} m/s: inclination RMS {np.sqrt(np.mean(inc**2)):.3f} deg")
+    assert np.sqrt(np.mean(inc**2)) < 0.2  # as with the heading known (0.09 there)
+
+
+def test_clock_going_back_in_every_stream_keeps_gps_aiding():
+    # At 60 s every clock (IMU, magnetometer, GPS) goes back by 1000 s, as a logger restarting.
+    # The replay merges the streams in clock epochs, and the core restarts position and
+    # velocity from the first fix of the new clock.
+    t, R, gyro, f, mag, pos, vel = _flight(150.0, 0.0, turn_start_s=1e9)
+    gps_t, gps_p, gps_v = _gps(t, pos, vel)
+    back = lambda x: np.where(x >= 60.0, x - 1000.0, x)  # noqa: E731
+    est, trace = estimator.replay_with_trace(back(t), gyro, f, mag_t_s=back(t), mag_uT=mag, gps_t_s=back(gps_t),
+                                             gps_pos_ned_m=gps_p, gps_vel_ned_m_s=gps_v, config=_config())
+    d = est.meta["diagnostics"]
+    after = t > 61.0
+    err_m = np.linalg.norm(est.pos_ned_m[after, :2] - pos[after, :2], axis=1)
+    print(f"resets {d['gps_resets']}, rejections {d['gps_innovation_rejections']}, position error after {err_m.max():.3f} m")
+    assert d["gps_resets"] == 2 and d["gps_innovation_rejections"] == 0  # the first fix, the new clock's
+    assert err_m.max() < 1.0  # exact fixes; the restart is from the fix 0.11 s old, moved on by its velocity
+    assert trace["gps_tilt_weight"][after].min() == 1.0
 
 
 def test_heading_follows_gps_course_without_magnetometer():
