@@ -572,20 +572,31 @@ static bool heading_unknown(const dcm_state *state)
  * about 0.07 m/s^2 after that low-pass, a take-off run 1-3 m/s^2. */
 #define SUSTAINED_ACCEL_M_S2 DCM_REAL(0.35)
 
-/* Turn the estimate about the earth vertical by angle_rad: the DCM and the filter states kept
- * in earth axes, so that they still describe the same body afterwards. */
+/* Turn the estimate about the earth vertical by angle_rad (a heading taken outright): the DCM
+ * and the filter states kept in earth axes, so that they still describe the same body. The
+ * heading corrections still pending were for the old heading and go; so does the low-passed
+ * GPS error, and GPS intervals start again after this instant (what was integrated before
+ * compares with no fix). */
 static void turn_heading(dcm_state *state, dcm_real angle_rad)
 {
     dcm_rotate_earth_z(state->R, angle_rad);
     keep_orthonormal(state);
     dcm_real c = dcm_cos(angle_rad), sn = dcm_sin(angle_rad);
     dcm_real *earth[] = {state->turn_rate_lp_rad_s, state->accel_dir_lp, state->gravity_lp_m_s2,
-                         state->accel_dir_anchor, state->gps_error_lp_rad};
+                         state->accel_dir_anchor};
     for (int k = 0; k < (int)(sizeof earth / sizeof earth[0]); k++) {
         dcm_real north = earth[k][0], east = earth[k][1];
         earth[k][0] = c * north - sn * east;
         earth[k][1] = sn * north + c * east;
     }
+    dcm_real *pending = state->pending_correction_rad, h = dcm_dot3(pending, state->R[2]);
+    for (int j = 0; j < 3; j++) {
+        pending[j] -= h * state->R[2][j];
+        state->gps_error_lp_rad[j] = DCM_REAL(0);
+    }
+    state->have_prev_gps = false;
+    state->gps_fresh_after_s = state->last_imu_t_s;
+    state->gps_fresh_pending = true;
 }
 
 /* The course over ground less the heading of the body x axis, wrapped to +-pi, where the
@@ -869,19 +880,10 @@ accepted:
     dcm_real course_rad;
     if (!state->heading_initialised && !state->have_mag && course_error(state, t_meas, vel_ned_m_s, &course_rad)) {
         /* No heading yet, and none to come from a magnetometer: the body x axis is turned to
-         * the course. What was integrated before with the old heading compares with no fix:
-         * the next interval starts after this instant. */
+         * the course. */
         turn_heading(state, course_rad);
-        /* The heading corrections still pending were for the old heading. */
-        dcm_real *pending = state->pending_correction_rad, h = dcm_dot3(pending, state->R[2]);
-        for (int j = 0; j < 3; j++) {
-            pending[j] -= h * state->R[2][j];
-            state->gps_error_lp_rad[j] = DCM_REAL(0);
-        }
         state->heading_initialised = true;
         d->heading_resets++;
-        state->gps_fresh_after_s = state->last_imu_t_s;
-        state->gps_fresh_pending = true;
     }
     d->dead_reckoning_s = DCM_REAL(0);
     if (state->have_baro) {
@@ -1427,6 +1429,9 @@ void dcm_set_dcm(dcm_state *state, const dcm_real *R_body_to_ned)
     state->heading_initialised = true;
     state->pending_correction_rad[0] = state->pending_correction_rad[1] = state->pending_correction_rad[2] = DCM_REAL(0);
     state->gps_error_lp_rad[0] = state->gps_error_lp_rad[1] = state->gps_error_lp_rad[2] = DCM_REAL(0);
+    state->have_prev_gps = false; /* no GPS interval spans the new attitude */
+    state->gps_fresh_after_s = state->last_imu_t_s;
+    state->gps_fresh_pending = true;
     keep_orthonormal(state);
 }
 
