@@ -272,6 +272,13 @@ static void integrate_bias(dcm_state *state, const dcm_real error_rad[3], dcm_re
     }
 }
 
+/* What a reference's trust is divided by in a sustained turn: 1 + (sustained rate /
+ * turn_trust_rate_rad_s)^2. */
+static dcm_real turn_divisor(const dcm_state *state)
+{
+    return DCM_REAL(1) + dcm_dot3(state->turn_rate_lp_rad_s, state->turn_rate_lp_rad_s) / state->turn_trust_rate2;
+}
+
 /* Trust in the accelerometer as a gravity sensor, from how far |f| is from 1 g. */
 static dcm_real accel_trust_dev(const dcm_settings *s, dcm_real deviation)
 {
@@ -550,8 +557,7 @@ static void reset_navigation(dcm_state *state, double t_meas, const dcm_real dv[
 static void adjust_accel_offset(dcm_state *state, const dcm_real delta_earth[3])
 {
     const dcm_settings *s = &state->settings;
-    dcm_real steady = accel_trust_dev(s, dcm_fabs(state->accel_norm_lp_m_s2 - state->accel_norm_ref_m_s2)) /
-                      (DCM_REAL(1) + dcm_dot3(state->turn_rate_lp_rad_s, state->turn_rate_lp_rad_s) / state->turn_trust_rate2);
+    dcm_real steady = accel_trust_dev(s, dcm_fabs(state->accel_norm_lp_m_s2 - state->accel_norm_ref_m_s2)) / turn_divisor(state);
     dcm_real limit = s->accel_offset_limit_m_s2;
     for (int j = 0; j < 3; j++) {
         dcm_real b = state->accel_offset_m_s2[j] + steady * (state->R[0][j] * delta_earth[0] + state->R[1][j] * delta_earth[1] +
@@ -572,11 +578,20 @@ static bool heading_unknown(const dcm_state *state)
  * about 0.07 m/s^2 after that low-pass, a take-off run 1-3 m/s^2. */
 #define SUSTAINED_ACCEL_M_S2 DCM_REAL(0.35)
 
+/* After the attitude was set outright: GPS intervals start again after this instant (what
+ * was integrated before compares with no fix), and the low-passed GPS error is forgotten. */
+static void restart_gps_intervals(dcm_state *state)
+{
+    state->gps_error_lp_rad[0] = state->gps_error_lp_rad[1] = state->gps_error_lp_rad[2] = DCM_REAL(0);
+    state->have_prev_gps = false;
+    state->gps_fresh_after_s = state->last_imu_t_s;
+    state->gps_fresh_pending = true;
+}
+
 /* Turn the estimate about the earth vertical by angle_rad (a heading taken outright): the DCM
  * and the filter states kept in earth axes, so that they still describe the same body. The
- * heading corrections still pending were for the old heading and go; so does the low-passed
- * GPS error, and GPS intervals start again after this instant (what was integrated before
- * compares with no fix). */
+ * heading corrections still pending were for the old heading and go, and GPS intervals
+ * restart. */
 static void turn_heading(dcm_state *state, dcm_real angle_rad)
 {
     dcm_rotate_earth_z(state->R, angle_rad);
@@ -592,11 +607,14 @@ static void turn_heading(dcm_state *state, dcm_real angle_rad)
     dcm_real *pending = state->pending_correction_rad, h = dcm_dot3(pending, state->R[2]);
     for (int j = 0; j < 3; j++) {
         pending[j] -= h * state->R[2][j];
-        state->gps_error_lp_rad[j] = DCM_REAL(0);
     }
-    state->have_prev_gps = false;
-    state->gps_fresh_after_s = state->last_imu_t_s;
-    state->gps_fresh_pending = true;
+    restart_gps_intervals(state);
+}
+
+/* Whether a magnetometer reading came within gps_max_interval_s of t_s. */
+static bool mag_recent_at(const dcm_state *state, double t_s)
+{
+    return state->have_mag && t_s - state->last_mag_t_s <= (double)state->settings.gps_max_interval_s;
 }
 
 /* The course over ground less the heading of the body x axis, wrapped to +-pi, where the
@@ -605,10 +623,9 @@ static void turn_heading(dcm_state *state, dcm_real angle_rad)
 static bool course_error(const dcm_state *state, double t_meas, const dcm_real vel[3], dcm_real *error_rad)
 {
     const dcm_settings *s = &state->settings;
-    bool mag_recent = state->have_mag && t_meas - state->last_mag_t_s <= (double)s->gps_max_interval_s;
     dcm_real speed = dcm_sqrt(vel[0] * vel[0] + vel[1] * vel[1]);
     dcm_real nose = dcm_sqrt(state->R[0][0] * state->R[0][0] + state->R[1][0] * state->R[1][0]);
-    if (mag_recent || !(s->gps_course_speed_m_s > DCM_REAL(0)) || !(speed >= s->gps_course_speed_m_s) ||
+    if (mag_recent_at(state, t_meas) || !(s->gps_course_speed_m_s > DCM_REAL(0)) || !(speed >= s->gps_course_speed_m_s) ||
         !(nose > DCM_REAL(0.1))) {
         return false;
     }
@@ -637,13 +654,14 @@ static void gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3],
         return;
     }
     dcm_real speed = dcm_sqrt(vel[0] * vel[0] + vel[1] * vel[1]);
-    bool mag_recent = state->have_mag && t_meas - state->last_mag_t_s <= (double)s->gps_max_interval_s;
+    bool mag_recent = mag_recent_at(state, t_meas);
     bool unknown = heading_unknown(state);
-    /* The horizontal GPS acceleration, low-passed: velocity noise averages out of it. */
+    /* The horizontal GPS acceleration, low-passed: velocity noise averages out of it (as out
+     * of the attitude error below, with the same filter). */
+    dcm_real kf = s->gravity_filter_time_s > T ? T / s->gravity_filter_time_s : DCM_REAL(1);
     dcm_real *alp = state->gps_accel_lp_m_s2;
-    dcm_real ka = s->gravity_filter_time_s > T ? T / s->gravity_filter_time_s : DCM_REAL(1);
-    alp[0] += ka * (ref[0] / T - alp[0]);
-    alp[1] += ka * (ref[1] / T - alp[1]);
+    alp[0] += kf * (ref[0] / T - alp[0]);
+    alp[1] += kf * (ref[1] / T - alp[1]);
     dcm_real w = (speed - s->gps_tilt_speed_m_s) / s->gps_tilt_speed_m_s;
     w = w < DCM_REAL(0) ? DCM_REAL(0) : w > DCM_REAL(1) ? DCM_REAL(1) : w;
     /* Heading shows only in accelerated flight (straight flight, with course not heading in a
@@ -738,7 +756,6 @@ static void gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3],
      * into the offset it drives the rotation about the specific force that a turn hides (the
      * synthetic 45 deg turn with that noise: 1.9-5.2 deg of tilt RMS, 0.04-0.16 without). */
     dcm_real *elp = state->gps_error_lp_rad;
-    dcm_real kf = s->gravity_filter_time_s > T ? T / s->gravity_filter_time_s : DCM_REAL(1);
     for (int j = 0; j < 3; j++) {
         elp[j] += kf * (e[j] - elp[j]);
     }
@@ -751,8 +768,7 @@ static void gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3],
              * learns less the faster the vehicle turns, as the plain gravity reference is
              * trusted (shipped suite, dcm-no-mag, 3 seeds: bank-45-sustained inclination
              * 4.8 -> 2.0 deg, bank-30-sustained 7.9 -> 4.5). */
-            dcm_real turn_w = DCM_REAL(1) / (DCM_REAL(1) + dcm_dot3(state->turn_rate_lp_rad_s, state->turn_rate_lp_rad_s) /
-                                                              state->turn_trust_rate2);
+            dcm_real turn_w = DCM_REAL(1) / turn_divisor(state);
             for (int j = 0; j < 3; j++) {
                 learn[j] = turn_w * tilt_b[j];
             }
@@ -878,7 +894,7 @@ void dcm_update_gps(dcm_state *state, double t_avail_s, const dcm_real pos_ned_m
 accepted:
     state->have_rejected_gps = false;
     dcm_real course_rad;
-    if (!state->heading_initialised && !state->have_mag && course_error(state, t_meas, vel_ned_m_s, &course_rad)) {
+    if (heading_unknown(state) && course_error(state, t_meas, vel_ned_m_s, &course_rad)) {
         /* No heading yet, and none to come from a magnetometer: the body x axis is turned to
          * the course. */
         turn_heading(state, course_rad);
@@ -1158,7 +1174,7 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
                                 : accel_trust(s, state->accel_norm_lp_m_s2);
         bool compensated = state->have_forward_speed && !d->in_startup;
         if (!d->in_startup && !compensated && state->gravity_evidence_s < s->recovery_time_s) {
-            trust /= DCM_REAL(1) + turn2 / state->turn_trust_rate2;
+            trust /= turn_divisor(state);
         }
         if (fast_spin) {
             trust = DCM_REAL(1);
@@ -1428,10 +1444,7 @@ void dcm_set_dcm(dcm_state *state, const dcm_real *R_body_to_ned)
     state->attitude_initialised = true;
     state->heading_initialised = true;
     state->pending_correction_rad[0] = state->pending_correction_rad[1] = state->pending_correction_rad[2] = DCM_REAL(0);
-    state->gps_error_lp_rad[0] = state->gps_error_lp_rad[1] = state->gps_error_lp_rad[2] = DCM_REAL(0);
-    state->have_prev_gps = false; /* no GPS interval spans the new attitude */
-    state->gps_fresh_after_s = state->last_imu_t_s;
-    state->gps_fresh_pending = true;
+    restart_gps_intervals(state);
     keep_orthonormal(state);
 }
 
