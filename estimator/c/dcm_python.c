@@ -473,17 +473,22 @@ static int epoch_of(const clock_epoch *c, double t, double jump_s)
     return c->epoch + (isfinite(t) && isfinite(c->prev_t) && t < c->prev_t - jump_s ? 1 : 0);
 }
 
-static void advance(clock_epoch *c, double t, double jump_s)
+static void move_to(clock_epoch *c, int epoch, double t)
 {
-    c->epoch = epoch_of(c, t, jump_s);
+    c->epoch = epoch;
     c->prev_t = isfinite(t) ? t : c->prev_t;
 }
 
-/* Whether a sample at t_s (non-finite: at once, for the core to reject) is due. */
-static bool due(const clock_epoch *stream, double t_s, const clock_epoch *imu, double imu_t_s, double jump_s)
+/* Whether a sample at t_s (non-finite: at once, for the core to reject) is due; if so, its
+ * stream's clock moves on to it. */
+static bool due(clock_epoch *stream, double t_s, const clock_epoch *imu, double imu_t_s, double jump_s)
 {
     int e = epoch_of(stream, t_s, jump_s);
-    return e < imu->epoch || (e == imu->epoch && !(t_s > imu_t_s));
+    if (!(e < imu->epoch || (e == imu->epoch && !(t_s > imu_t_s)))) {
+        return false;
+    }
+    move_to(stream, e, t_s);
+    return true;
 }
 
 static PyObject *replay(PyObject *Py_UNUSED(module), PyObject *args, PyObject *kwargs)
@@ -580,7 +585,7 @@ static PyObject *replay(PyObject *Py_UNUSED(module), PyObject *args, PyObject *k
     clock_epoch imu_clock = {NAN, 0}, mag_clock = {NAN, 0}, gps_clock = {NAN, 0}, baro_clock = {NAN, 0};
     for (Py_ssize_t i = 0; i < n; i++) {
         double t = imu_t[i];
-        advance(&imu_clock, t, jump_s);
+        move_to(&imu_clock, epoch_of(&imu_clock, t, jump_s), t);
 #ifdef DCM_SINGLE_PRECISION
         dcm_real g[3], a[3], R[9], q[4], rpy[3], bias[3];
         to_real3(&gyro[3 * i], g);
@@ -595,7 +600,6 @@ static PyObject *replay(PyObject *Py_UNUSED(module), PyObject *args, PyObject *k
          * to reject. */
         if (isfinite(t)) {
             while (j < n_mag && due(&mag_clock, mag_t[j], &imu_clock, t, jump_s)) {
-                advance(&mag_clock, mag_t[j], jump_s);
 #ifdef DCM_SINGLE_PRECISION
                 dcm_real m[3];
                 to_real3(&mag[3 * j], m);
@@ -607,7 +611,6 @@ static PyObject *replay(PyObject *Py_UNUSED(module), PyObject *args, PyObject *k
             }
             /* GPS by arrival time (the core looks back gps_delay_s itself), baro by its own. */
             while (jg < n_gps && due(&gps_clock, gps_t[jg], &imu_clock, t, jump_s)) {
-                advance(&gps_clock, gps_t[jg], jump_s);
 #ifdef DCM_SINGLE_PRECISION
                 dcm_real gp[3], gv[3];
                 to_real3(&gps_pos[3 * jg], gp);
@@ -619,7 +622,6 @@ static PyObject *replay(PyObject *Py_UNUSED(module), PyObject *args, PyObject *k
                 jg++;
             }
             while (jb < n_baro && due(&baro_clock, baro_t[jb], &imu_clock, t, jump_s)) {
-                advance(&baro_clock, baro_t[jb], jump_s);
                 dcm_update_baro(&state, baro_t[jb], (dcm_real)baro_p[jb]);
                 jb++;
             }
