@@ -27,8 +27,9 @@ from bench.estimators import _dcm, resolve
 from bench.magcal import MagCalibration
 from bench.pipeline import get_measurements, get_truth, with_seed
 from bench.scenario import load_scenario
-from bench.score import errors_of, score
+from bench.score import _tail_mean, errors_of, score
 from contracts import Measurements, Truth
+from reports.rerun_recording import position_at
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 
@@ -85,11 +86,9 @@ def offsets_and_position(seeds: list[int], cache: Cache) -> None:
         truth, meas = _flight("bank-45-sustained", seed, cache)
         est = resolve("dcm")[1](meas)
         scores = score(truth, meas, est)  # offset and position errors as every run scores them
-        tail = slice(len(est) * 9 // 10, None)
-        learnt = est.accel_offset_m_s2[tail].mean(axis=0)
-        injected = meas.injected_accel_bias_m_s2[tail].mean(axis=0)
+        learnt, injected = _tail_mean(est.accel_offset_m_s2), _tail_mean(meas.injected_accel_bias_m_s2)
         ratio, est_rms = scores["accel_offset_error_end_ratio"], scores["pos_horizontal_rms_m"]
-        gps_pos = np.stack([np.interp(meas.gps_t_s, truth.t_s, truth.pos_ned_m[:, i]) for i in range(3)], axis=1)
+        gps_pos = position_at(truth, meas.gps_t_s)
         gps_rms = np.sqrt(np.mean(np.sum((meas.gps_pos_ned_m[:, :2] - gps_pos[:, :2]) ** 2, axis=1)))
         print(f"  seed {seed}: offset learnt {np.round(learnt, 3)}, injected {np.round(injected, 3)}, error "
               f"{100 * ratio:.0f} % of it; position RMS {est_rms:.2f} m against the fixes' {gps_rms:.2f} m "
@@ -98,10 +97,10 @@ def offsets_and_position(seeds: list[int], cache: Cache) -> None:
 
 def outage(seeds: list[int], cache: Cache) -> None:
     print("\ngps-outage-turn: horizontal position error through the 30 s outage (m)")
+    start_s, end_s = load_scenario(SCENARIOS / "gps-outage-turn.toml")[0].sensors.gps_outages[0]
     for seed in seeds:
         truth, meas = _flight("gps-outage-turn", seed, cache)
-        start_s, end_s = load_scenario(SCENARIOS / "gps-outage-turn.toml")[0].sensors.gps_outages[0]
-        pos = np.stack([np.interp(meas.imu_t_s, truth.t_s, truth.pos_ned_m[:, i]) for i in range(3)], axis=1)
+        pos = position_at(truth, meas.imu_t_s)
         i0, i1 = np.searchsorted(meas.imu_t_s, [start_s, end_s])
         drift = []
         for est in (resolve("dcm")[1](meas), _dcm(meas, mag_calibration=_injected_calibration(meas))):
