@@ -84,10 +84,7 @@ def save_baseline(results: Path, out: Path) -> dict:
 
 
 def load_baseline(path: Path) -> dict:
-    doc = read_json_document(path, KIND, "baseline file", BaselineError)
-    if doc.get("schema_version") != SCHEMA_VERSION:
-        raise BaselineError(f"{path}: schema_version {doc.get('schema_version')!r}, expected {SCHEMA_VERSION}")
-    return doc
+    return read_json_document(path, KIND, "baseline file", BaselineError, SCHEMA_VERSION)
 
 
 @dataclasses.dataclass(frozen=True)

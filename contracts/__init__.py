@@ -46,9 +46,11 @@ def write_atomically(path: str | os.PathLike, write) -> Path:
     return path
 
 
-def read_json_document(path: str | os.PathLike, kind: str, what: str, error: type[Exception]) -> dict:
-    """The JSON object in ``path`` whose ``"kind"`` is ``kind``; otherwise ``error`` with a
-    message naming the file (``what`` names the file type in it: "baseline file")."""
+def read_json_document(path: str | os.PathLike, kind: str, what: str, error: type[Exception],
+                       schema_version: int | None = None) -> dict:
+    """The JSON object in ``path`` whose ``"kind"`` is ``kind`` (and ``"schema_version"``
+    ``schema_version``, when given); otherwise ``error`` with a message naming the file
+    (``what`` names the file type in it: "baseline file")."""
     path = Path(path)
     try:
         doc = json.loads(path.read_text())
@@ -57,6 +59,8 @@ def read_json_document(path: str | os.PathLike, kind: str, what: str, error: typ
     if not isinstance(doc, dict) or doc.get("kind") != kind:
         found = doc.get("kind") if isinstance(doc, dict) else doc
         raise error(f"{path}: not a {kind} file (kind = {found!r})")
+    if schema_version is not None and doc.get("schema_version") != schema_version:
+        raise error(f"{path}: schema_version {doc.get('schema_version')!r}, expected {schema_version}")
     return doc
 
 
@@ -410,9 +414,7 @@ class Scores:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Scores:
-        doc = read_json_document(path, cls.kind, "scores file", ContractError)
-        if doc.get("schema_version") != SCHEMA_VERSION:
-            raise ContractError(f"{path}: schema_version {doc.get('schema_version')!r}, expected {SCHEMA_VERSION}")
+        doc = read_json_document(path, cls.kind, "scores file", ContractError, SCHEMA_VERSION)
         return cls(values=doc.get("values", {}), meta=doc.get("meta", {}))
 
 
