@@ -92,9 +92,10 @@ class DcmConfig:
     # states: the consumer preset's u-blox NEO-M8N is given 0.11 s (PX4's EKF2_GPS_DELAY).
     gps_delay_s: float = 0.11
     # Tilt from GPS velocity above this ground speed (full weight at twice it), over fix
-    # intervals up to gps_max_interval_s; plain gravity trust x gps_gravity_trust_ratio then.
+    # intervals up to gps_max_interval_s (above a 1 Hz receiver's interval and its jitter);
+    # plain gravity trust x gps_gravity_trust_ratio then.
     gps_tilt_speed_m_s: float = 3.0
-    gps_max_interval_s: float = 1.0
+    gps_max_interval_s: float = 1.5
     gps_gravity_trust_ratio: float = 0.05
     # Heading from the GPS acceleration vector without a magnetometer (full weight here).
     gps_heading_accel_m_s2: float = 3.0

@@ -50,7 +50,7 @@ dcm_settings dcm_settings_default(void)
     s.gravity_filter_time_s = DCM_REAL(1);
     s.gps_delay_s = DCM_REAL(0.11);
     s.gps_tilt_speed_m_s = DCM_REAL(3);
-    s.gps_max_interval_s = DCM_REAL(1);
+    s.gps_max_interval_s = DCM_REAL(1.5);
     s.gps_gravity_trust_ratio = DCM_REAL(0.05);
     s.gps_heading_accel_m_s2 = DCM_REAL(3);
     s.gps_course_speed_m_s = DCM_REAL(10);
@@ -736,6 +736,7 @@ static void gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3],
     if (!(w > DCM_REAL(0))) {
         return;
     }
+    d->gps_tilt_updates++;
     dcm_real startup = startup_factor(state);
     dcm_real kp = s->gravity_kp_per_s * startup * w * T;
     /* Earth-frame rotation kp e is the body-frame one R^T kp e, applied with the next propagation. */

@@ -140,10 +140,11 @@ typedef struct {
      * preset's receiver, is given 0.11 s, as PX4's EKF2_GPS_DELAY. */
     dcm_real gps_delay_s;                /* 0.11 */
     /* Tilt from GPS velocity: active above gps_tilt_speed_m_s (full weight at twice it), over
-     * fix intervals up to gps_max_interval_s; the plain gravity reference's trust is then
-     * multiplied by gps_gravity_trust_ratio. Gains: gravity_kp_per_s, gravity_ki_per_s2. */
+     * fix intervals up to gps_max_interval_s (above a 1 Hz receiver's interval and its
+     * jitter); the plain gravity reference's trust is then multiplied by
+     * gps_gravity_trust_ratio. Gains: gravity_kp_per_s, gravity_ki_per_s2. */
     dcm_real gps_tilt_speed_m_s;         /* 3 */
-    dcm_real gps_max_interval_s;         /* 1 */
+    dcm_real gps_max_interval_s;         /* 1.5 */
     dcm_real gps_gravity_trust_ratio;    /* 0.05 */
     /* Heading from the GPS acceleration vector (horizontal part), without a magnetometer:
      * full weight once the horizontal acceleration over the fix interval reaches
@@ -256,6 +257,7 @@ typedef struct {
     dcm_real gps_vel_innovation_m_s;  /* |GPS - predicted| velocity of the last fix */
     dcm_real dead_reckoning_s;        /* time since the last accepted fix */
     uint32_t gps_updates;             /* fixes accepted */
+    uint32_t gps_tilt_updates;        /* fixes whose interval corrected the attitude (GPS tilt) */
     uint32_t rejected_gps_samples;    /* non-finite fixes or times */
     uint32_t gps_innovation_rejections; /* fixes rejected by the innovation gates */
     uint32_t gps_resets;              /* position/velocity reset to GPS (first fix, re-acquisition) */

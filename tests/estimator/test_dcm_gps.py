@@ -89,6 +89,33 @@ def test_gps_tilt_holds_inclination_in_sustained_45_deg_turn():
     assert plain.vel_ned_m_s is None
 
 
+def test_one_hz_receiver_with_jitter_feeds_tilt_every_fix():
+    """A 1 Hz receiver's fixes arrive with jitter (+-50 ms here, as host timestamps of a serial
+    stream): every interval must still count, or the tilt falls back to gravity between the
+    fixes that do. With gps_max_interval_s at 1 s half the intervals were over it."""
+    t, R, gyro, f, mag, pos, vel = _flight(150.0, 45.0)
+    idx = np.arange(int(RATE_HZ), len(t), int(RATE_HZ))  # from 1 s: after the heading's snap to the field
+    rng = np.random.default_rng(1)
+    gps_t = t[idx] + DELAY_S + rng.uniform(-0.05, 0.05, len(idx))
+    turn = t > 45.0
+
+    def fly(**kw):
+        est = estimator.replay(t, gyro, f, mag_t_s=t, mag_uT=mag, gps_t_s=gps_t, gps_pos_ned_m=pos[idx],
+                               gps_vel_ned_m_s=vel[idx], config=_config(**kw))
+        incl = _inclination_deg(est.R_body_to_ned, R)[turn]
+        return est.meta["diagnostics"]["gps_tilt_updates"], float(np.sqrt(np.mean(incl**2)))
+
+    updates, rms_deg = fly()
+    short_updates, short_rms_deg = fly(gps_max_interval_s=1.0)
+    print(f"tilt updates {updates} of {len(idx) - 1} intervals (the last fix arrives after the flight), turn inclination RMS {rms_deg:.3f} deg; "
+          f"with a 1 s limit {short_updates}, {short_rms_deg:.3f} deg")
+    intervals = int(np.sum(gps_t <= t[-1])) - 1  # of the fixes that arrive within the flight
+    assert updates == intervals
+    # Exact readings: what is left is the 1 Hz loop's lag through the roll-in (0.17 deg here).
+    assert rms_deg < 0.3
+    assert short_updates < 0.6 * updates and short_rms_deg > 3 * rms_deg  # the failure this guards against
+
+
 def _straight(duration_s=120.0):
     return _flight(duration_s, 0.0, turn_start_s=1e9)
 
