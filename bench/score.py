@@ -107,11 +107,9 @@ def _navigation_errors(truth: Truth, estimate: Estimate, from_s: float = -np.inf
     out: dict[str, float] = {}
     for field, unit in (("pos_ned_m", "m"), ("vel_ned_m_s", "m_s")):
         est = getattr(estimate, field)
-        true = getattr(truth, field)
-        if est is None or not np.all(np.isfinite(true)):
+        if est is None or not np.all(np.isfinite(getattr(truth, field))):
             continue
-        at = np.stack([np.interp(estimate.t_s, truth.t_s, true[:, i]) for i in range(3)], axis=1)
-        err = est - at
+        err = est - truth.at(field, estimate.t_s)
         ok = np.all(np.isfinite(err), axis=1) & (estimate.t_s >= from_s)
         if not ok.any():
             continue

@@ -29,7 +29,6 @@ from bench.pipeline import get_measurements, get_truth, with_seed
 from bench.scenario import load_scenario
 from bench.score import _tail_mean, errors_of, score
 from contracts import Measurements, Truth
-from reports.rerun_recording import position_at
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 
@@ -88,7 +87,7 @@ def offsets_and_position(seeds: list[int], cache: Cache) -> None:
         scores = score(truth, meas, est)  # offset and position errors as every run scores them
         learnt, injected = _tail_mean(est.accel_offset_m_s2), _tail_mean(meas.injected_accel_bias_m_s2)
         ratio, est_rms = scores["accel_offset_error_end_ratio"], scores["pos_horizontal_rms_m"]
-        gps_pos = position_at(truth, meas.gps_t_s)
+        gps_pos = truth.at("pos_ned_m", meas.gps_t_s)
         gps_rms = np.sqrt(np.mean(np.sum((meas.gps_pos_ned_m[:, :2] - gps_pos[:, :2]) ** 2, axis=1)))
         print(f"  seed {seed}: offset learnt {np.round(learnt, 3)}, injected {np.round(injected, 3)}, error "
               f"{100 * ratio:.0f} % of it; position RMS {est_rms:.2f} m against the fixes' {gps_rms:.2f} m "
@@ -100,7 +99,7 @@ def outage(seeds: list[int], cache: Cache) -> None:
     start_s, end_s = load_scenario(SCENARIOS / "gps-outage-turn.toml")[0].sensors.gps_outages[0]
     for seed in seeds:
         truth, meas = _flight("gps-outage-turn", seed, cache)
-        pos = position_at(truth, meas.imu_t_s)
+        pos = truth.at("pos_ned_m", meas.imu_t_s)
         i0, i1 = np.searchsorted(meas.imu_t_s, [start_s, end_s])
         drift = []
         for est in (resolve("dcm")[1](meas), _dcm(meas, mag_calibration=_injected_calibration(meas))):

@@ -211,6 +211,14 @@ class Truth(_Contract):
     throttle: np.ndarray  # 0..1
     meta: dict = dataclasses.field(default_factory=dict)
 
+    def at(self, field: str, t_s: np.ndarray) -> np.ndarray:
+        """A per-sample vector field (``pos_ned_m``, ``vel_ned_m_s``, ...) at other times,
+        linearly interpolated (held at the ends): where an estimate's samples fall."""
+        values = getattr(self, field)
+        if len(t_s) == len(self.t_s) and np.array_equal(t_s, self.t_s):
+            return values
+        return np.stack([np.interp(t_s, self.t_s, c) for c in values.T], axis=1)
+
 
 @dataclasses.dataclass(frozen=True)
 class Measurements(_Contract):

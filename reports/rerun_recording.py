@@ -108,14 +108,6 @@ def _path(rec: rr.RecordingStream, path: str, pos_ned_m: np.ndarray, color) -> N
     rec.log(path, rr.LineStrips3D([pos_ned_m[::10]], colors=[color]), static=True)
 
 
-def position_at(truth: Truth, t_s: np.ndarray) -> np.ndarray:
-    """Truth's position at other times (linear interpolation), where an estimate without a
-    position of its own is drawn."""
-    if len(t_s) == len(truth.t_s) and np.array_equal(t_s, truth.t_s):
-        return truth.pos_ned_m
-    return np.stack([np.interp(t_s, truth.t_s, c) for c in truth.pos_ned_m.T], axis=1)
-
-
 def estimate_diagnostics(est: Estimate, extra: Mapping[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
     """The estimator's per-sample diagnostics: every field of the Estimate beyond the standard
     ones that holds one value (or row) per sample, plus ``extra`` (e.g. the trace of
@@ -217,7 +209,7 @@ def _estimate_body(rec: rr.RecordingStream, prefix: str, truth: Truth, est: Esti
         _path(rec, f"{prefix}/path", est.pos_ned_m, color)
         pos = est.pos_ned_m
     else:  # no position of its own: draw its attitude at the true position
-        pos = position_at(truth, est.t_s)
+        pos = truth.at("pos_ned_m", est.t_s)
     _body(rec, f"{prefix}/body", est.t_s, pos, est.q_wxyz, color)
 
 
