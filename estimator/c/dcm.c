@@ -152,6 +152,12 @@ static dcm_real follow_mean(dcm_real mean[3], const dcm_real x[3], dcm_real k)
     return dev2;
 }
 
+/* The low-passed GPS attitude error, which gates the GPS tilt integrator, starts afresh. */
+static void forget_gps_error(dcm_state *state)
+{
+    state->gps_error_lp_rad[0] = state->gps_error_lp_rad[1] = state->gps_error_lp_rad[2] = DCM_REAL(0);
+}
+
 /* Begin (again) the phase of raised gains that finds the attitude and gyro offset quickly. */
 static void begin_startup(dcm_state *state)
 {
@@ -160,7 +166,7 @@ static void begin_startup(dcm_state *state)
     state->heading_startup_elapsed_s = state->settings.startup_time_s;
     state->diag.gravity_recovering = state->diag.heading_recovering = false;
     state->diag.startups++;
-    state->gps_error_lp_rad[0] = state->gps_error_lp_rad[1] = state->gps_error_lp_rad[2] = DCM_REAL(0);
+    forget_gps_error(state);
 }
 
 bool dcm_init(dcm_state *state, const dcm_settings *settings)
@@ -457,7 +463,7 @@ static void navigate(dcm_state *state, const dcm_real f[3], dcm_real dt, double 
     if (state->gps_tilt_active > DCM_REAL(0) &&
         t_s - state->last_gps_arrival_t_s > (double)(s->gps_max_interval_s + s->gps_delay_s)) {
         state->gps_tilt_active = DCM_REAL(0); /* fixes stopped */
-        state->gps_error_lp_rad[0] = state->gps_error_lp_rad[1] = state->gps_error_lp_rad[2] = DCM_REAL(0);
+        forget_gps_error(state);
     }
     dcm_history_entry *newest = &state->history[state->history_head];
     if (state->history_count == 0 || t_s - newest->t_s >= DCM_HISTORY_INTERVAL_S * 0.999 || t_s < newest->t_s) {
@@ -582,7 +588,7 @@ static bool heading_unknown(const dcm_state *state)
  * was integrated before compares with no fix), and the low-passed GPS error is forgotten. */
 static void restart_gps_intervals(dcm_state *state)
 {
-    state->gps_error_lp_rad[0] = state->gps_error_lp_rad[1] = state->gps_error_lp_rad[2] = DCM_REAL(0);
+    forget_gps_error(state);
     state->have_prev_gps = false;
     state->gps_fresh_after_s = state->last_imu_t_s;
     state->gps_fresh_pending = true;
