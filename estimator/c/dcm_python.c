@@ -215,7 +215,8 @@ static PyObject *diagnostics_to_dict(const dcm_diagnostics *d)
         COUNT(mag_iron_rejected_pairs) || REAL(mag_iron_residual_uT) || REAL(gps_tilt_weight) ||
         REAL(gps_tilt_error_rad) || REAL(gps_heading_weight) || REAL(gps_pos_innovation_m) ||
         REAL(gps_vel_innovation_m_s) || REAL(dead_reckoning_s) || COUNT(gps_updates) || COUNT(gps_tilt_updates) ||
-        COUNT(rejected_gps_samples) || COUNT(gps_innovation_rejections) || COUNT(gps_resets) || COUNT(baro_updates) || COUNT(rejected_baro_samples)) {
+        COUNT(rejected_gps_samples) || COUNT(gps_innovation_rejections) || COUNT(gps_resets) || COUNT(baro_updates) ||
+        COUNT(rejected_baro_samples)) {
         Py_DECREF(dict);
         return NULL;
     }

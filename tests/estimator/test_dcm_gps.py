@@ -107,11 +107,12 @@ def test_one_hz_receiver_with_jitter_feeds_tilt_every_fix():
 
     updates, rms_deg = fly()
     short_updates, short_rms_deg = fly(gps_max_interval_s=1.0)
-    print(f"tilt updates {updates} of {len(idx) - 1} intervals (the last fix arrives after the flight), turn inclination RMS {rms_deg:.3f} deg; "
-          f"with a 1 s limit {short_updates}, {short_rms_deg:.3f} deg")
     intervals = int(np.sum(gps_t <= t[-1])) - 1  # of the fixes that arrive within the flight
+    print(f"tilt updates {updates} of {intervals} intervals, turn inclination RMS {rms_deg:.3f} deg; "
+          f"with a 1 s limit {short_updates}, {short_rms_deg:.3f} deg")
     assert updates == intervals
-    # Exact readings: what is left is the 1 Hz loop's lag through the roll-in (0.17 deg here).
+    # Exact readings: 0.17 deg measured; 0.3 leaves room for the coarser loop (a fix a second)
+    # and is well below the 1.15 deg with half the intervals dropped.
     assert rms_deg < 0.3
     assert short_updates < 0.6 * updates and short_rms_deg > 3 * rms_deg  # the failure this guards against
 
