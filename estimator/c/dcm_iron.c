@@ -383,25 +383,25 @@ void dcm_iron_observe(dcm_iron *iron, double t_s, const dcm_real m_uT[3], const 
         r2 += r * r;
     }
     set_anchor(iron, t_s, m_uT, f_m_s2);
+    if (!isfinite(r2)) {
+        iron->rejected_pairs++; /* nothing to learn, and nothing for the residuals' mean square */
+        return;
+    }
     bool disturbed = r2 > GATE2 * iron->residual_ms && r2 > GATE_FLOOR2;
-    /* The residuals' mean square follows each pair, a disturbed one counted at the gate only:
-     * a lasting change of the residuals (the iron itself changed) is followed, a burst not. */
-    /* The first accepted pairs replace the prior fast (weight 2 / (pairs + 2): after n of
-     * them its share is 2 / ((n + 1) (n + 2))), so that clean data tighten the gate within a
-     * few pairs; later ones follow by RESIDUAL_WEIGHT. A refused pair counts at the gate, a
-     * fifth as much: a lasting change (the iron itself changed) opens the gate after some
-     * tens of pairs, a burst of bad ones (a clipped gyro) does not. */
+    /* The residuals' mean square follows each pair. The first accepted pairs replace the
+     * prior fast (weight 2 / (pairs + 2): after n of them its share is 2 / ((n + 1) (n + 2))),
+     * so that clean data tighten the gate within a few pairs; later ones follow by
+     * RESIDUAL_WEIGHT. A refused pair counts at the gate, a fifth as much: a lasting change
+     * (the iron itself changed) opens the gate after some tens of pairs, a burst of bad ones
+     * (a clipped gyro) does not. */
     dcm_real weight = DCM_REAL(2) / (dcm_real)(iron->pairs + 2);
     weight = weight < RESIDUAL_WEIGHT ? RESIDUAL_WEIGHT : weight;
     if (disturbed) {
         iron->residual_ms += DCM_REAL(0.2) * RESIDUAL_WEIGHT * (GATE2 - DCM_REAL(1)) * iron->residual_ms;
-    } else {
-        iron->residual_ms += weight * (r2 - iron->residual_ms);
-    }
-    if (disturbed || !isfinite(r2)) {
         iron->rejected_pairs++;
         return;
     }
+    iron->residual_ms += weight * (r2 - iron->residual_ms);
     /* Older pairs fade: weight memory / (memory + span) per pair, about exp(-span / memory). */
     dcm_real fade = memory_s / (memory_s + (dcm_real)span_s);
     for (int a = 0; a < N; a++) {
