@@ -594,6 +594,15 @@ static void restart_gps_intervals(dcm_state *state)
     state->gps_fresh_pending = true;
 }
 
+/* Turn a vector's north and east parts about the earth vertical by the angle whose cosine and
+ * sine are c and sn. */
+static void turn_horizontal(dcm_real v[], dcm_real c, dcm_real sn)
+{
+    dcm_real north = v[0], east = v[1];
+    v[0] = c * north - sn * east;
+    v[1] = sn * north + c * east;
+}
+
 /* Turn the estimate about the earth vertical by angle_rad (a heading taken outright): the DCM
  * and the filter states kept in earth axes, so that they still describe the same body. The
  * heading corrections still pending were for the old heading and go, and GPS intervals
@@ -606,9 +615,7 @@ static void turn_heading(dcm_state *state, dcm_real angle_rad)
     dcm_real *earth[] = {state->turn_rate_lp_rad_s, state->accel_dir_lp, state->gravity_lp_m_s2,
                          state->accel_dir_anchor};
     for (int k = 0; k < (int)(sizeof earth / sizeof earth[0]); k++) {
-        dcm_real north = earth[k][0], east = earth[k][1];
-        earth[k][0] = c * north - sn * east;
-        earth[k][1] = sn * north + c * east;
+        turn_horizontal(earth[k], c, sn);
     }
     dcm_real *pending = state->pending_correction_rad, h = dcm_dot3(pending, state->R[2]);
     for (int j = 0; j < 3; j++) {
@@ -700,16 +707,10 @@ static void gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3],
              * would add up along it into a tilt (2.7 deg in slow flight). */
             dcm_real sustained = (dcm_sqrt(alp[0] * alp[0] + alp[1] * alp[1]) - SUSTAINED_ACCEL_M_S2) / SUSTAINED_ACCEL_M_S2;
             sustained = sustained < DCM_REAL(0) ? DCM_REAL(0) : sustained > DCM_REAL(1) ? DCM_REAL(1) : sustained;
-            dcm_real c = dcm_cos(sustained * full), sn = dcm_sin(sustained * full);
-            dcm_real x = c * ref[0] + sn * ref[1], y = -sn * ref[0] + c * ref[1];
-            ref[0] = x;
-            ref[1] = y;
+            turn_horizontal(ref, dcm_cos(sustained * full), -dcm_sin(sustained * full));
         } else {
             dcm_real angle = share * wh * full;
-            dcm_real c = dcm_cos(angle), sn = dcm_sin(angle);
-            dcm_real x = c * meas[0] - sn * meas[1], y = sn * meas[0] + c * meas[1];
-            meas[0] = x;
-            meas[1] = y;
+            turn_horizontal(meas, dcm_cos(angle), dcm_sin(angle));
         }
         heading = share * wh * s->gps_heading_ratio *
                   (cos_h < DCM_REAL(0) ? (sin_h < DCM_REAL(0) ? DCM_REAL(-1) : DCM_REAL(1)) : sin_h);
