@@ -637,13 +637,13 @@ static bool course_error(const dcm_state *state, double t_meas, const dcm_real v
 {
     const dcm_settings *s = &state->settings;
     dcm_real speed = dcm_sqrt(vel[0] * vel[0] + vel[1] * vel[1]);
-    dcm_real nose = dcm_sqrt(state->R[0][0] * state->R[0][0] + state->R[1][0] * state->R[1][0]);
+    dcm_real nose_n = state->R[0][0], nose_e = state->R[1][0]; /* body x in earth axes, horizontal part */
     if (mag_recent_at(state, t_meas) || !(s->gps_course_speed_m_s > DCM_REAL(0)) || !(speed >= s->gps_course_speed_m_s) ||
-        !(nose > DCM_REAL(0.1))) {
+        !(dcm_sqrt(nose_n * nose_n + nose_e * nose_e) > DCM_REAL(0.1))) {
         return false;
     }
-    dcm_real a = dcm_atan2(vel[1], vel[0]) - dcm_atan2(state->R[1][0], state->R[0][0]);
-    *error_rad = dcm_atan2(dcm_sin(a), dcm_cos(a));
+    /* The angle from the nose's horizontal direction to the velocity's, within +-pi. */
+    *error_rad = dcm_atan2(nose_n * vel[1] - nose_e * vel[0], nose_n * vel[0] + nose_e * vel[1]);
     return true;
 }
 
