@@ -435,9 +435,10 @@ static void fly_course_accelerating(dcm_real rpy[3], dcm_diagnostics *d)
         dcm_real f[3] = {(dcm_real)moving, 0, (dcm_real)-G};
         dcm_update_imu(&st, t, gyro, f);
         if (k % 20 == 0 && t >= 0.11) {
+            /* dt_a: time spent accelerating by tm, after: time at the final speed since */
             double tm = t - 0.11, dt_a = tm < t0 ? 0.0 : tm < t0 + 20.0 ? tm - t0 : 20.0;
-            double speed = 5.0 + a * dt_a, dist = 5.0 * tm + 0.5 * a * dt_a * dt_a + a * 20.0 * (tm - t0 - dt_a);
-            dist = tm > t0 + 20.0 ? dist : 5.0 * tm + 0.5 * a * dt_a * dt_a;
+            double after = tm > t0 + 20.0 ? tm - t0 - 20.0 : 0.0;
+            double speed = 5.0 + a * dt_a, dist = 5.0 * tm + 0.5 * a * dt_a * dt_a + a * dt_a * after;
             dcm_real vel[3] = {(dcm_real)(speed * cos(course)), (dcm_real)(speed * sin(course)), 0};
             dcm_real pos[3] = {(dcm_real)(dist * cos(course)), (dcm_real)(dist * sin(course)), 0};
             dcm_update_gps(&st, t, pos, vel);
