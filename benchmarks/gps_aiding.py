@@ -2,10 +2,11 @@
 
 1. Inclination RMS in the sustained 45 deg bank turn (``bank-45-sustained``, 1.41 g along
    body z for two turns) for the DCM with GPS aiding, the DCM without it and VQF, all on the
-   same Measurements, over several seeds; then the same with the tactical IMU profile, and
-   with its compass calibrated (the injected hard and soft iron given to the estimator) and
-   then its accelerometer too (turn-on offset, scale and misalignment removed), to separate
-   what the consumer parts cost from what the estimator does.
+   same Measurements, over several seeds; then the same with the tactical IMU profile. To
+   separate what the consumer parts cost from what the estimator does, the DCM again with the
+   injected errors calibrated away (the compass's iron, then the accelerometer's offset, scale
+   and misalignment, then the gyro's scale and misalignment), and the accelerometer floor:
+   the tilt the accelerometer's errors alone put on the turn's specific force.
 2. The accelerometer offset the DCM ended with against the injected one.
 3. Horizontal position RMS against the GPS fixes' own error (from the first fix on).
 4. Horizontal position error at the end of the 30 s outage of ``gps-outage-turn``, also with
@@ -28,7 +29,7 @@ from bench.magcal import MagCalibration
 from bench.pipeline import get_measurements, get_truth, with_seed
 from bench.scenario import load_scenario
 from bench.score import _tail_mean, errors_of, score
-from contracts import Measurements, Truth
+from contracts import Estimate, Measurements, Truth
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 
@@ -63,20 +64,60 @@ def _accel_calibrated(meas: Measurements) -> Measurements:
     return dataclasses.replace(meas, accel_m_s2=fixed)
 
 
+def _gyro_calibrated(meas: Measurements) -> Measurements:
+    """The readings a perfect rate-table calibration would leave: scale and misalignment
+    removed; the offset (found again at every power-up) and its drift kept."""
+    gain = np.asarray(meas.meta["injected"]["gyro_gain_matrix"])
+    return dataclasses.replace(meas, gyro_rad_s=np.linalg.solve(gain, meas.gyro_rad_s.T).T)
+
+
+def accelerometer_floor_deg(meas: Measurements, specific_force_m_s2: float) -> tuple[float, float]:
+    """The tilt this unit's injected accelerometer errors alone put on a specific force along
+    body z (a coordinated turn's): all of them, and the misalignment alone. Any estimator that
+    takes the vertical from the accelerometer (gravity, or GPS velocity against the integrated
+    specific force) shows it unless it learns them. The offset can be told from tilt only by
+    a change of |f|; the misalignment not at all while the specific force stays on body z."""
+    inj = meas.meta["injected"]
+    gain, offset = np.asarray(inj["accel_gain_matrix"]), np.asarray(inj["accel_turn_on_bias_m_s2"])
+    f = np.array([0.0, 0.0, -specific_force_m_s2])
+
+    def angle_deg(v: np.ndarray) -> float:
+        return float(np.degrees(np.arctan2(np.linalg.norm(np.cross(v, f)), np.dot(v, f))))
+
+    return angle_deg(gain @ f + offset), angle_deg(gain @ f)
+
+
+def _in_turn(truth: Truth, t_s: np.ndarray) -> np.ndarray:
+    (turn,) = truth.meta["phases"]
+    return (t_s >= turn["start_s"]) & (t_s < turn["end_s"])
+
+
+def _turn_and_run_rms_deg(truth: Truth, est: Estimate, in_turn: np.ndarray) -> tuple[float, float]:
+    incl = errors_of(truth, est).inclination_rad
+    return _rms_deg(incl[in_turn]), _rms_deg(incl)
+
+
 def inclination_table(seeds: list[int], cache: Cache) -> None:
-    print("bank-45-sustained, inclination RMS (deg): dcm (GPS aided) / dcm-no-gps / vqf;"
-          " the DCM with the compass, then also the accelerometer, calibrated (aided / no GPS)")
+    print("bank-45-sustained, inclination RMS (deg) in the turn, the whole run's in brackets:\n"
+          "  the DCM with GPS aiding / without it / VQF;\n"
+          "  calibrated: the DCM with GPS given the compass / it and the accelerometer / all three (the gyro's scale\n"
+          "  and misalignment too) calibrated;\n"
+          "  floor: the tilt the accelerometer's injected errors put on the turn's specific force (misalignment alone)")
     for profile in (None, "tactical"):
         for seed in seeds:
             truth, meas = _flight("bank-45-sustained", seed, cache, profile)
-            row = [_rms_deg(errors_of(truth, resolve(spec)[1](meas)).inclination_rad) for spec in ("dcm", "dcm-no-gps", "vqf")]
+            in_turn = _in_turn(truth, meas.imu_t_s)
+            row = [_turn_and_run_rms_deg(truth, resolve(spec)[1](meas), in_turn) for spec in ("dcm", "dcm-no-gps", "vqf")]
             cal = _injected_calibration(meas)
-            both = _accel_calibrated(meas)
-            calibrated = [_rms_deg(errors_of(truth, _dcm(m, use_gps=gps, mag_calibration=cal)).inclination_rad)
-                          for m in (meas, both) for gps in (True, False)]
+            accel = _accel_calibrated(meas)
+            calibrated = [_turn_and_run_rms_deg(truth, _dcm(m, mag_calibration=cal), in_turn)[0]
+                          for m in (meas, accel, _gyro_calibrated(accel))]
+            g_turn = float(np.median(np.linalg.norm(truth.at("specific_force_body_m_s2", meas.imu_t_s[in_turn]), axis=1)))
+            floor, misalignment = accelerometer_floor_deg(meas, g_turn)
             label = f"{profile or 'consumer'} seed {seed}"
-            print(f"  {label:18s} {row[0]:6.2f} / {row[1]:6.2f} / {row[2]:6.2f}    compass: "
-                  f"{calibrated[0]:5.2f} / {calibrated[1]:5.2f}    and accelerometer: {calibrated[2]:5.2f} / {calibrated[3]:5.2f}")
+            print(f"  {label:18s} " + " / ".join(f"{t:5.2f} [{w:5.2f}]" for t, w in row)
+                  + "    calibrated: " + " / ".join(f"{c:4.2f}" for c in calibrated)
+                  + f"    floor {floor:4.2f} [{misalignment:4.2f}]")
 
 
 def offsets_and_position(seeds: list[int], cache: Cache) -> None:
