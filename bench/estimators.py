@@ -31,7 +31,7 @@ class EstimatorError(ValueError):
     """An estimator name that is not registered or a configuration override that is wrong."""
 
 
-def _dcm(
+def run_dcm(
     meas: Measurements,
     precision: str = "double",
     use_mag: bool = True,
@@ -140,10 +140,10 @@ def _reference(quaternions: Callable, name: str) -> EstimatorFn:
 
 
 _BUILTIN: dict[str, EstimatorFn] = {
-    "dcm": _dcm,
-    "dcm-single": lambda m, **kw: _dcm(m, precision="single", **kw),
-    "dcm-no-mag": lambda m, **kw: _dcm(m, use_mag=False, **kw),
-    "dcm-no-gps": lambda m, **kw: _dcm(m, use_gps=False, **kw),
+    "dcm": run_dcm,
+    "dcm-single": lambda m, **kw: run_dcm(m, precision="single", **kw),
+    "dcm-no-mag": lambda m, **kw: run_dcm(m, use_mag=False, **kw),
+    "dcm-no-gps": lambda m, **kw: run_dcm(m, use_gps=False, **kw),
     "vqf": _reference(_vqf_quaternions, "vqf"),
     "fusion": _reference(_fusion_quaternions, "fusion"),
 }

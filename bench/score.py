@@ -119,7 +119,7 @@ def _navigation_errors(truth: Truth, estimate: Estimate, from_s: float = -np.inf
     return out
 
 
-def _tail_mean(x: np.ndarray) -> np.ndarray:
+def tail_mean(x: np.ndarray) -> np.ndarray:
     """Mean over the last tenth of the rows: what an estimate ended with."""
     return x[len(x) - max(len(x) // 10, 1):].mean(axis=0)
 
@@ -133,8 +133,8 @@ def _offset_errors(measurements: Measurements, estimate: Estimate) -> dict[str, 
     injected = measurements.injected_accel_bias_m_s2
     est = estimate.accel_offset_m_s2
     if est is not None and injected is not None and len(est) == len(injected) and np.all(np.isfinite(injected)):
-        true = _tail_mean(injected)
-        err = float(np.linalg.norm(_tail_mean(est) - true))
+        true = tail_mean(injected)
+        err = float(np.linalg.norm(tail_mean(est) - true))
         out["accel_offset_error_end_m_s2"] = err
         if np.linalg.norm(true) > 0.01:  # below 1 mg a ratio says nothing
             out["accel_offset_error_end_ratio"] = err / float(np.linalg.norm(true))
@@ -149,7 +149,7 @@ def _offset_errors(measurements: Measurements, estimate: Estimate) -> dict[str, 
     known = injected is not None and len(injected) and np.all(np.isfinite(injected))  # not in recordings
     if learnt is not None and known and field is not None:
         centre = config.sensor_axes_hard_iron_uT(learnt)
-        out["mag_offset_error_end_ratio"] = float(np.linalg.norm(centre - _tail_mean(injected)) / np.linalg.norm(field))
+        out["mag_offset_error_end_ratio"] = float(np.linalg.norm(centre - tail_mean(injected)) / np.linalg.norm(field))
     injected_soft = measurements.meta.get("injected", {}).get("mag_soft_iron")
     if soft is not None and injected_soft is not None:
         out["mag_soft_iron_error_end_ratio"] = soft_iron_error_ratio(soft, injected_soft, config)
@@ -182,7 +182,7 @@ def score(truth: Truth, measurements: Measurements, estimate: Estimate, errors: 
     injected_known = bool(np.all(np.isfinite(measurements.injected_gyro_bias_rad_s)))  # unknown in recordings
     if estimate.gyro_bias_rad_s is not None and len(estimate) == len(measurements.imu_t_s) and injected_known:
         # the offset the estimator ended with, over the last tenth of the run
-        diff = _tail_mean(estimate.gyro_bias_rad_s - measurements.injected_gyro_bias_rad_s)
+        diff = tail_mean(estimate.gyro_bias_rad_s - measurements.injected_gyro_bias_rad_s)
         values["gyro_bias_error_end_deg_s"] = float(np.degrees(np.linalg.norm(diff)))
     values |= _offset_errors(measurements, estimate)
     first_fix_s = measurements.gps_available_t_s[0] if len(measurements.gps_available_t_s) else np.inf

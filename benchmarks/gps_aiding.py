@@ -24,11 +24,11 @@ from pathlib import Path
 import numpy as np
 
 from bench.cache import Cache
-from bench.estimators import _dcm, resolve
+from bench.estimators import resolve, run_dcm
 from bench.magcal import MagCalibration
 from bench.pipeline import get_measurements, get_truth, with_seed
 from bench.scenario import load_scenario
-from bench.score import _tail_mean, errors_of, score
+from bench.score import errors_of, score, tail_mean
 from contracts import Estimate, Measurements, Truth
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
@@ -110,7 +110,7 @@ def inclination_table(seeds: list[int], cache: Cache) -> None:
             row = [_turn_and_run_rms_deg(truth, resolve(spec)[1](meas), in_turn) for spec in ("dcm", "dcm-no-gps", "vqf")]
             cal = _injected_calibration(meas)
             accel = _accel_calibrated(meas)
-            calibrated = [_turn_and_run_rms_deg(truth, _dcm(m, mag_calibration=cal), in_turn)[0]
+            calibrated = [_turn_and_run_rms_deg(truth, run_dcm(m, mag_calibration=cal), in_turn)[0]
                           for m in (meas, accel, _gyro_calibrated(accel))]
             g_turn = float(np.median(np.linalg.norm(truth.at("specific_force_body_m_s2", meas.imu_t_s[in_turn]), axis=1)))
             floor, misalignment = accelerometer_floor_deg(meas, g_turn)
@@ -126,7 +126,7 @@ def offsets_and_position(seeds: list[int], cache: Cache) -> None:
         truth, meas = _flight("bank-45-sustained", seed, cache)
         est = resolve("dcm")[1](meas)
         scores = score(truth, meas, est)  # offset and position errors as every run scores them
-        learnt, injected = _tail_mean(est.accel_offset_m_s2), _tail_mean(meas.injected_accel_bias_m_s2)
+        learnt, injected = tail_mean(est.accel_offset_m_s2), tail_mean(meas.injected_accel_bias_m_s2)
         ratio, est_rms = scores["accel_offset_error_end_ratio"], scores["pos_horizontal_rms_m"]
         gps_pos = truth.at("pos_ned_m", meas.gps_t_s)
         gps_rms = np.sqrt(np.mean(np.sum((meas.gps_pos_ned_m[:, :2] - gps_pos[:, :2]) ** 2, axis=1)))
@@ -143,7 +143,7 @@ def outage(seeds: list[int], cache: Cache) -> None:
         pos = truth.at("pos_ned_m", meas.imu_t_s)
         i0, i1 = np.searchsorted(meas.imu_t_s, [start_s, end_s])
         drift = []
-        for est in (resolve("dcm")[1](meas), _dcm(meas, mag_calibration=_injected_calibration(meas))):
+        for est in (resolve("dcm")[1](meas), run_dcm(meas, mag_calibration=_injected_calibration(meas))):
             err = np.linalg.norm(est.pos_ned_m[:, :2] - pos[:, :2], axis=1)
             drift.append((err[i0], err[i1 - 1]))
         print(f"  seed {seed}: {drift[0][0]:.1f} at the start, {drift[0][1]:.1f} at the end"
