@@ -7,7 +7,8 @@
    injected errors calibrated away (the compass's iron, then the accelerometer's offset, scale
    and misalignment, then the gyro's scale and misalignment), and the accelerometer floor:
    the tilt the accelerometer's errors alone put on the turn's specific force.
-2. The accelerometer offset the DCM ended with against the injected one.
+2. The accelerometer offset the DCM ended with against the injected one, and against the
+   accelerometer's whole error (scale and misalignment acting on the specific force too).
 3. Horizontal position RMS against the GPS fixes' own error (from the first fix on).
 4. Horizontal position error at the end of the 30 s outage of ``gps-outage-turn``, also with
    the compass calibrated.
@@ -121,16 +122,21 @@ def inclination_table(seeds: list[int], cache: Cache) -> None:
 
 
 def offsets_and_position(seeds: list[int], cache: Cache) -> None:
-    print("\nbank-45-sustained, consumer: accelerometer offset (m/s^2) and horizontal position")
+    print("\nbank-45-sustained, consumer: accelerometer offset (m/s^2) and horizontal position; 'whole' is the"
+          " accelerometer's whole error at the end (offset, plus scale and misalignment acting on the specific"
+          " force), what an offset learner can observe on z")
     for seed in seeds:
         truth, meas = _flight("bank-45-sustained", seed, cache)
         est = resolve("dcm")[1](meas)
         scores = score(truth, meas, est)  # offset and position errors as every run scores them
         learnt, injected = tail_mean(est.accel_offset_m_s2), tail_mean(meas.injected_accel_bias_m_s2)
+        gain_error = np.asarray(meas.meta["injected"]["accel_gain_matrix"]) - np.eye(3)
+        whole = tail_mean(meas.injected_accel_bias_m_s2 + truth.at("specific_force_body_m_s2", meas.imu_t_s) @ gain_error.T)
         ratio, est_rms = scores["accel_offset_error_end_ratio"], scores["pos_horizontal_rms_m"]
         gps_pos = truth.at("pos_ned_m", meas.gps_t_s)
         gps_rms = np.sqrt(np.mean(np.sum((meas.gps_pos_ned_m[:, :2] - gps_pos[:, :2]) ** 2, axis=1)))
-        print(f"  seed {seed}: offset learnt {np.round(learnt, 3)}, injected {np.round(injected, 3)}, error "
+        print(f"  seed {seed}: offset learnt {np.round(learnt, 3)}, injected {np.round(injected, 3)} (whole "
+              f"{np.round(whole, 3)}), error "
               f"{100 * ratio:.0f} % of it; position RMS {est_rms:.2f} m against the fixes' {gps_rms:.2f} m "
               f"({est_rms / gps_rms:.2f}x)")
 
