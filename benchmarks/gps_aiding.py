@@ -72,7 +72,7 @@ def _gyro_calibrated(meas: Measurements) -> Measurements:
     return dataclasses.replace(meas, gyro_rad_s=np.linalg.solve(gain, meas.gyro_rad_s.T).T)
 
 
-def accelerometer_floor_deg(meas: Measurements, specific_force_m_s2: float) -> tuple[float, float]:
+def _accelerometer_floor_deg(meas: Measurements, specific_force_m_s2: float) -> tuple[float, float]:
     """The tilt this unit's injected accelerometer errors alone put on a specific force along
     body z (a coordinated turn's): all of them, and the misalignment alone. Any estimator that
     takes the vertical from the accelerometer (gravity, or GPS velocity against the integrated
@@ -114,7 +114,7 @@ def inclination_table(seeds: list[int], cache: Cache) -> None:
             calibrated = [_turn_and_run_rms_deg(truth, run_dcm(m, mag_calibration=cal), in_turn)[0]
                           for m in (meas, accel, _gyro_calibrated(accel))]
             g_turn = float(np.median(np.linalg.norm(truth.at("specific_force_body_m_s2", meas.imu_t_s[in_turn]), axis=1)))
-            floor, misalignment = accelerometer_floor_deg(meas, g_turn)
+            floor, misalignment = _accelerometer_floor_deg(meas, g_turn)
             label = f"{profile or 'consumer'} seed {seed}"
             print(f"  {label:18s} " + " / ".join(f"{t:5.2f} [{w:5.2f}]" for t, w in row)
                   + "    calibrated: " + " / ".join(f"{c:4.2f}" for c in calibrated)
@@ -122,9 +122,9 @@ def inclination_table(seeds: list[int], cache: Cache) -> None:
 
 
 def offsets_and_position(seeds: list[int], cache: Cache) -> None:
-    print("\nbank-45-sustained, consumer: accelerometer offset (m/s^2) and horizontal position; 'whole' is the"
-          " accelerometer's whole error at the end (offset, plus scale and misalignment acting on the specific"
-          " force), what an offset learner can observe on z")
+    print("\nbank-45-sustained, consumer: accelerometer offset (m/s^2) and horizontal position;\n"
+          "  whole: the accelerometer's whole error at the end (offset, plus scale and misalignment acting on the\n"
+          "  specific force), what an offset learner can observe on z")
     for seed in seeds:
         truth, meas = _flight("bank-45-sustained", seed, cache)
         est = resolve("dcm")[1](meas)
