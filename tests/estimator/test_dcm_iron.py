@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from dcm_motion import at_rest_accel, body_field
 from scipy.spatial.transform import Rotation
 
 import estimator
@@ -29,8 +30,8 @@ def _tumble(duration_s: float = 60.0, seed: int = 3):
     R[0] = np.eye(3)
     for k in range(1, n):
         R[k] = R[k - 1] @ steps[k - 1]
-    accel = np.einsum("nji,j->ni", R, [0.0, 0.0, -9.80665])
-    mag = np.einsum("nji,j->ni", R, FIELD_NED_UT) @ SOFT.T + HARD_UT + rng.normal(0, 0.2, (n, 3))
+    accel = at_rest_accel(R)
+    mag = body_field(R, FIELD_NED_UT) @ SOFT.T + HARD_UT + rng.normal(0, 0.2, (n, 3))
     return t, rate, accel, t[::4].copy(), mag[::4].copy()
 
 
