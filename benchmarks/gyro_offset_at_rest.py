@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 import estimator
+from bench.score import attitude_errors
 
 RATE_HZ = 200.0
 DURATION_S = 60.0
@@ -26,13 +27,14 @@ def main() -> None:
     t = np.arange(n) / RATE_HZ
     accel = np.tile([0.0, 0.0, -G], (n, 1))
     mag = np.tile(FIELD_NED_UT, (n, 1))  # level, heading north: body axes are NED
+    level_north = np.broadcast_to(np.eye(3), (n, 3, 3))  # the true attitude throughout
     at = np.searchsorted(t, [10.0, 30.0, DURATION_S - 1.0 / RATE_HZ])
     print(f"{'x (deg/s)':>10}  {'offset learnt (deg/s)':>26}  attitude error at 10 / 30 / 60 s (deg)")
     for x in (1, 2, 3, 5, 8, 12, 15, 16, 18, 20):
         offset_rad_s = np.radians([x, -0.5 * x, 0.3 * x])
         est = estimator.replay(t, np.tile(offset_rad_s, (n, 1)), accel, mag_t_s=t, mag_uT=mag)
-        cos = np.clip((np.trace(est.R_body_to_ned, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
-        err = np.degrees(np.arccos(cos))[at]
+        total_rad, _, _ = attitude_errors(est.R_body_to_ned, level_north)
+        err = np.degrees(total_rad)[at]
         learnt = np.degrees(est.gyro_bias_rad_s[-1])
         shown = " ".join(f"{v:7.2f}" for v in learnt)
         print(f"{x:>10}  {shown:>26}  {err[0]:7.2f} {err[1]:7.2f} {err[2]:7.2f}")
