@@ -1,13 +1,20 @@
 """Speed of the batch path: estimator.replay against the vqf package's offline filter.
 
-Both run on the same data in the same process: the three BROAD trials (real 9-axis data at
-286 Hz) tiled to about two million samples, or, where BROAD is absent, synthetic motion of
-the same length. Attitude only for both: the DCM with gyro, accelerometer and magnetometer
-(and once more with GPS and barometer aiding, which adds velocity and position),
-VQF with its 9-axis batch filter (``offlineVQF``, which also runs its backward pass, and the
-single forward ``VQF.updateBatch``). Prints IMU samples per second for each and the ratios.
+Both run on the same data in the same process. Attitude only for both: the DCM with gyro,
+accelerometer and magnetometer (and once more with GPS and barometer aiding, which adds
+velocity and position), VQF with its 9-axis batch filter (``offlineVQF``, which also runs its
+backward pass, and the single forward ``VQF.updateBatch``). Prints IMU samples per second for
+each and the ratios, on two data sets of about two million IMU samples:
 
-Run: .venv/bin/python benchmarks/estimator_vs_vqf.py [--samples 2000000] [--repeat 3]
+1. the three BROAD trials (real 9-axis data at 286 Hz, magnetometer at the IMU's rate) tiled,
+   or, where BROAD is absent, synthetic motion of the same length; the aided run adds GPS at
+   5 Hz and a barometer at 50 Hz;
+2. the bench's own streams: the consumer profile's readings of ``bank-45-sustained`` (IMU at
+   120 Hz, magnetometer 75 Hz, barometer 50 Hz, GPS 5 Hz) tiled end to end, each copy's clock
+   and track carried on from the last, as ``bench run`` passes them to the DCM. VQF gets the
+   magnetometer sample-and-held at the IMU's times, as the bench feeds it.
+
+Run: .venv/bin/python benchmarks/estimator_vs_vqf.py [--samples 2000000] [--repeat 3] [--cache-dir build/cache]
 """
 
 from __future__ import annotations
@@ -18,6 +25,9 @@ from pathlib import Path
 import numpy as np
 
 import estimator
+from bench.cache import Cache
+from bench.pipeline import get_measurements, get_truth
+from bench.scenario import load_scenario, shipped_scenarios_dir
 from timing import best_of
 
 BROAD = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "broad"
@@ -45,10 +55,47 @@ def _data(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, str]:
     return gyr, acc, mag, rate, "synthetic motion"
 
 
+def _bench_streams(n: int, cache: Cache) -> dict[str, np.ndarray]:
+    """The consumer readings of bank-45-sustained, tiled to at least n IMU samples, by
+    ``estimator.replay``'s argument names: each copy's timestamps follow on from the last
+    copy's, and its GPS track from where the last one ended, so the estimator sees one long
+    flight rather than a jump at each seam."""
+    scenario = load_scenario(shipped_scenarios_dir() / "bank-45-sustained.toml")[0]
+    truth, key, _ = get_truth(scenario, cache)
+    meas = get_measurements(scenario, truth, key, cache)
+    reps = -(-n // len(meas.imu_t_s))
+    period_s = meas.imu_t_s[-1] - meas.imu_t_s[0] + float(np.median(np.diff(meas.imu_t_s)))
+    track_m = meas.gps_pos_ned_m[-1] - meas.gps_pos_ned_m[0] + meas.gps_vel_ned_m_s[-1] * (
+        period_s - (meas.gps_t_s[-1] - meas.gps_t_s[0]))
+
+    def times(t: np.ndarray) -> np.ndarray:
+        return np.concatenate([t + k * period_s for k in range(reps)])
+
+    def tiled(a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(np.concatenate([a] * reps))
+
+    return {
+        "imu_t_s": times(meas.imu_t_s), "gyro_rad_s": tiled(meas.gyro_rad_s), "accel_m_s2": tiled(meas.accel_m_s2),
+        "mag_t_s": times(meas.mag_t_s), "mag_uT": tiled(meas.mag_uT),
+        "gps_t_s": times(meas.gps_available_t_s),
+        "gps_pos_ned_m": np.concatenate([meas.gps_pos_ned_m + k * track_m for k in range(reps)]),
+        "gps_vel_ned_m_s": tiled(meas.gps_vel_ned_m_s),
+        "baro_t_s": times(meas.baro_t_s), "baro_pressure_pa": tiled(meas.baro_pressure_pa),
+    }
+
+
+def _print(timings: dict[str, float], n: int, ours: str, refs: tuple[str, ...]) -> None:
+    for name, seconds in timings.items():
+        print(f"  {name:44s} {n / seconds / 1e6:7.2f} M samples/s  ({seconds * 1e3:7.1f} ms)")
+    for ref in refs:
+        print(f"ratio {ours} / {ref}: {timings[ref] / timings[ours]:.1f}x")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=2_000_000)
     parser.add_argument("--repeat", type=int, default=3, help="runs of each; the fastest counts")
+    parser.add_argument("--cache-dir", type=Path, default=Path("build/cache"), help="where the scenario's flight is cached")
     args = parser.parse_args()
 
     from vqf import VQF, offlineVQF
@@ -93,12 +140,25 @@ def main() -> None:
         "vqf VQF.updateBatch, 9-axis": best_of(vqf_forward, args.repeat),
         "vqf offlineVQF, 9-axis": best_of(vqf_offline, args.repeat),
     }
-    for name, seconds in timings.items():
-        print(f"  {name:36s} {n / seconds / 1e6:7.2f} M samples/s  ({seconds * 1e3:7.1f} ms)")
-    ours = timings["estimator.replay, 9-axis, double"]
-    for ref in ("vqf VQF.updateBatch, 9-axis", "vqf offlineVQF, 9-axis"):
-        print(f"ratio estimator.replay (9-axis, double) / {ref}: {timings[ref] / ours:.1f}x")
+    _print(timings, n, "estimator.replay, 9-axis, double", ("vqf VQF.updateBatch, 9-axis", "vqf offlineVQF, 9-axis"))
 
+    streams = _bench_streams(args.samples, Cache(args.cache_dir))
+    imu_t, gyro, accel = streams.pop("imu_t_s"), streams.pop("gyro_rad_s"), streams.pop("accel_m_s2")
+    latest = np.searchsorted(streams["mag_t_s"], imu_t, side="right") - 1
+    held_mag = streams["mag_uT"][np.clip(latest, 0, len(streams["mag_t_s"]) - 1)]  # sample and hold
+    bench_dt = float(np.median(np.diff(imu_t)))
+    print(f"\n{len(imu_t)} samples of bank-45-sustained's consumer streams at {1 / bench_dt:.0f} Hz, tiled; "
+          f"best of {args.repeat}")
+    mag = {k: streams[k] for k in ("mag_t_s", "mag_uT")}
+    bench_timings = {
+        "estimator.replay, bench streams, 9-axis": best_of(lambda: estimator.replay(imu_t, gyro, accel, **mag), args.repeat),
+        "estimator.replay, bench streams, GPS+baro": best_of(lambda: estimator.replay(imu_t, gyro, accel, **streams),
+                                                             args.repeat),
+        "vqf VQF.updateBatch, bench streams, 9-axis": best_of(lambda: VQF(bench_dt).updateBatch(gyro, accel, held_mag),
+                                                              args.repeat),
+    }
+    _print(bench_timings, len(imu_t), "estimator.replay, bench streams, GPS+baro",
+           ("vqf VQF.updateBatch, bench streams, 9-axis",))
 
 if __name__ == "__main__":
     main()

@@ -11,7 +11,8 @@
    accelerometer's whole error (scale and misalignment acting on the specific force too).
 3. Horizontal position RMS against the GPS fixes' own error (from the first fix on).
 4. Horizontal position error at the end of the 30 s outage of ``gps-outage-turn``, also with
-   the compass calibrated.
+   the compass calibrated and without the compass, and the attitude in that turn beside the
+   DCM's without GPS: where the uncalibrated compass and GPS together do worse than either.
 
 Run: .venv/bin/python benchmarks/gps_aiding.py [--seeds 5 6 7 8] [--cache-dir build/cache]
 """
@@ -142,18 +143,30 @@ def offsets_and_position(seeds: list[int], cache: Cache) -> None:
 
 
 def outage(seeds: list[int], cache: Cache) -> None:
-    print("\ngps-outage-turn: horizontal position error through the 30 s outage (m)")
+    print("\ngps-outage-turn: horizontal position error through the 30 s outage (m), and inclination / heading RMS\n"
+          "  in the turn (deg), for the DCM as configured, with the compass calibrated, and without the compass or GPS")
     start_s, end_s = load_scenario(SCENARIOS / "gps-outage-turn.toml")[0].sensors.gps_outages[0]
     for seed in seeds:
         truth, meas = _flight("gps-outage-turn", seed, cache)
+        in_turn = _in_turn(truth, meas.imu_t_s)
         pos = truth.at("pos_ned_m", meas.imu_t_s)
         i0, i1 = np.searchsorted(meas.imu_t_s, [start_s, end_s])
-        drift = []
-        for est in (resolve("dcm")[1](meas), run_dcm(meas, mag_calibration=_injected_calibration(meas))):
+        runs = {
+            "DCM": resolve("dcm")[1](meas),
+            "compass calibrated": run_dcm(meas, mag_calibration=_injected_calibration(meas)),
+            "no compass": run_dcm(meas, use_mag=False),
+            "no GPS": run_dcm(meas, use_gps=False),
+        }
+        cells = []
+        for name, est in runs.items():
+            errors = errors_of(truth, est)
+            attitude = f"{_rms_deg(errors.inclination_rad[in_turn]):4.2f} / {_rms_deg(errors.heading_rad[in_turn]):5.2f}"
+            if est.pos_ned_m is None:
+                cells.append(f"{name}: {attitude}")
+                continue
             err = np.linalg.norm(est.pos_ned_m[:, :2] - pos[:, :2], axis=1)
-            drift.append((err[i0], err[i1 - 1]))
-        print(f"  seed {seed}: {drift[0][0]:.1f} at the start, {drift[0][1]:.1f} at the end"
-              f"    compass calibrated: {drift[1][0]:.1f}, {drift[1][1]:.1f}")
+            cells.append(f"{name}: {err[i0]:.1f} -> {err[i1 - 1]:6.1f}, {attitude}")
+        print(f"  seed {seed}: " + "    ".join(cells))
 
 
 def main() -> None:
