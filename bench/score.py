@@ -27,7 +27,9 @@ OFFSET_SCORES = (
     "accel_offset_error_end_m_s2", "accel_offset_error_end_ratio", "mag_offset_error_end_ratio", "mag_soft_iron_error_end_ratio",
 )
 SCORE_NAMES = ATTITUDE_SCORES + ("convergence_time_s", "gyro_bias_error_end_deg_s") + NAVIGATION_SCORES + OFFSET_SCORES
-PHASE_SCORES = ATTITUDE_SCORES  # what is scored per phase: "phases.<name>.<score>"
+# what is scored per phase, as "phases.<name>.<score>": the attitude, and the navigation over
+# the phase and where it ended (through a GPS outage: the dead-reckoning drift)
+PHASE_SCORES = ATTITUDE_SCORES + NAVIGATION_SCORES + ("pos_horizontal_error_end_m",)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -100,22 +102,27 @@ def _attitude_stats(errors: AttitudeErrors, select=slice(None), prefix: str = ""
     return values
 
 
-def _navigation_errors(truth: Truth, estimate: Estimate, from_s: float = -np.inf) -> dict[str, float]:
+def _navigation_errors(truth: Truth, estimate: Estimate, from_s: float = -np.inf, until_s: float = np.inf,
+                       end_error: bool = False) -> dict[str, float]:
     """Horizontal and vertical RMS of the position and velocity estimates, where the estimator
-    gives them and the truth knows them (a recording may not), from ``from_s`` on: before its
-    first GPS fix no estimator can know where it is."""
+    gives them and the truth knows them (a recording may not), over ``from_s`` to ``until_s``:
+    before its first GPS fix no estimator can know where it is. With ``end_error``, also the
+    horizontal position error at the span's last scored sample."""
     out: dict[str, float] = {}
     for field, unit in (("pos_ned_m", "m"), ("vel_ned_m_s", "m_s")):
         est = getattr(estimate, field)
         if est is None or not np.all(np.isfinite(getattr(truth, field))):
             continue
         err = est - truth.at(field, estimate.t_s)
-        ok = np.all(np.isfinite(err), axis=1) & (estimate.t_s >= from_s)
+        ok = np.all(np.isfinite(err), axis=1) & (estimate.t_s >= from_s) & (estimate.t_s <= until_s)
         if not ok.any():
             continue
         name = field.split("_")[0]
-        out[f"{name}_horizontal_rms_{unit}"] = float(np.sqrt(np.mean(np.sum(err[ok, :2] ** 2, axis=1))))
+        horizontal = np.sum(err[ok, :2] ** 2, axis=1)
+        out[f"{name}_horizontal_rms_{unit}"] = float(np.sqrt(np.mean(horizontal)))
         out[f"{name}_vertical_rms_{unit}"] = float(np.sqrt(np.mean(err[ok, 2] ** 2)))
+        if end_error and name == "pos":
+            out["pos_horizontal_error_end_m"] = float(np.sqrt(horizontal[-1]))
     return out
 
 
@@ -174,18 +181,21 @@ def score(truth: Truth, measurements: Measurements, estimate: Estimate, errors: 
     values = _attitude_stats(errors)
     values["convergence_time_s"] = convergence_time_s(errors)
     valid = reference_valid(truth, errors.t_s)
+    first_fix_s = measurements.gps_available_t_s[0] if len(measurements.gps_available_t_s) else np.inf
     for phase in truth.meta.get("phases", []):
         # a recording's reference has gaps (occlusions): score only where it was measured
         inside = (errors.t_s >= phase["start_s"]) & (errors.t_s <= phase["end_s"]) & valid
         if inside.any():
-            values |= _attitude_stats(errors, inside, prefix=f"phases.{phase['name']}.")
+            prefix = f"phases.{phase['name']}."
+            values |= _attitude_stats(errors, inside, prefix=prefix)
+            navigation = _navigation_errors(truth, estimate, max(first_fix_s, phase["start_s"]), phase["end_s"], end_error=True)
+            values |= {prefix + name: value for name, value in navigation.items()}
     injected_known = bool(np.all(np.isfinite(measurements.injected_gyro_bias_rad_s)))  # unknown in recordings
     if estimate.gyro_bias_rad_s is not None and len(estimate) == len(measurements.imu_t_s) and injected_known:
         # the offset the estimator ended with, over the last tenth of the run
         diff = tail_mean(estimate.gyro_bias_rad_s - measurements.injected_gyro_bias_rad_s)
         values["gyro_bias_error_end_deg_s"] = float(np.degrees(np.linalg.norm(diff)))
     values |= _offset_errors(measurements, estimate)
-    first_fix_s = measurements.gps_available_t_s[0] if len(measurements.gps_available_t_s) else np.inf
     values |= _navigation_errors(truth, estimate, first_fix_s)
     for name, count in estimate.meta.get("diagnostics", {}).items():
         if isinstance(count, (int, float)) and not isinstance(count, bool):

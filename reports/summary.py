@@ -5,6 +5,9 @@ from __future__ import annotations
 from contracts import Scores
 
 _PARTS = (("total", "total"), ("inclination", "inclination"), ("heading", "heading"))
+# the phases bench.scenario makes of a scenario's GPS outages: "gps-outage", or "gps-outage-1", ...
+_OUTAGE_PHASE = "gps-outage"
+_END_ERROR = ".pos_horizontal_error_end_m"
 
 
 def run_summary(name: str, description: str, provenance: str, runs: list[tuple[str, Scores]]) -> str:
@@ -30,6 +33,11 @@ def run_summary(name: str, description: str, provenance: str, runs: list[tuple[s
             extras.append(f"hard-iron error {100 * v['mag_offset_error_end_ratio']:.1f} % of the field")
         if "mag_soft_iron_error_end_ratio" in v:
             extras.append(f"soft-iron error {100 * v['mag_soft_iron_error_end_ratio']:.1f} %")
+        if "pos_horizontal_rms_m" in v:
+            extras.append(f"horizontal position RMS {v['pos_horizontal_rms_m']:.2f} m")
+        for key in sorted(k for k in v if k.startswith(f"phases.{_OUTAGE_PHASE}") and k.endswith(_END_ERROR)):
+            phase = key.removeprefix("phases.").removesuffix(_END_ERROR)
+            extras.append(f"horizontal position error at the end of {phase} {v[key]:.1f} m")
         lines.append(f"  {'':<{width}}  " + "; ".join(extras))
     return "\n".join(lines)
 

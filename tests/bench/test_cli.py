@@ -60,6 +60,28 @@ def test_run_writes_files_that_load_back_and_caches_truth(tmp_path, cache_dir, c
     assert "smoke-short seed 3  (flown)" in capsys.readouterr().out
 
 
+def test_gps_outage_drift_is_scored_printed_and_gated(tmp_path, cache_dir, capsys):
+    """A 6 s GPS outage in the smoke flight: the horizontal position error at its end is a
+    phase score, printed in the run's summary, and a gate on it passes or fails by its limit."""
+    text = SMOKE.read_text() + "\n[sensors]\ngps_outages = [[10.0, 16.0]]\n"
+    out = tmp_path / "results"
+    loose = tmp_path / "loose.toml"
+    loose.write_text(text + "\n[gates.phases.gps-outage]\npos_horizontal_error_end_m = 1000\n")
+    assert main(["run", str(loose), "--out", str(out), "--cache-dir", str(cache_dir)]) == 0
+    printed = capsys.readouterr().out
+    scores = Scores.load(out / "smoke-short" / "dcm" / "seed-3" / "scores.json")
+    drift = scores["phases.gps-outage.pos_horizontal_error_end_m"]
+    assert f"horizontal position error at the end of gps-outage {drift:.1f} m" in printed
+    # dead reckoning from a GPS-held start: the error grows through the outage, so it ends
+    # above the phase's own RMS (a sample of a growing error ends above its RMS)
+    assert drift > scores["phases.gps-outage.pos_horizontal_rms_m"] > 0
+
+    tight = tmp_path / "tight.toml"
+    tight.write_text(text + f"\n[gates.phases.gps-outage]\npos_horizontal_error_end_m = {drift / 2}\n")
+    assert main(["run", str(tight), "--out", str(out), "--cache-dir", str(cache_dir)]) == 1
+    assert "phases.gps-outage.pos_horizontal_error_end_m" in capsys.readouterr().out
+
+
 def test_malformed_scenario_exits_2_naming_file_key_value(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text(SMOKE.read_text().replace("airspeed_m_s = 48", "airspeed_m_s = -3"))

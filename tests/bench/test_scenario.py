@@ -110,6 +110,11 @@ def test_sensor_fault_windows_are_phases_gates_can_name():
     assert s.sensor_phases()[1] == {"name": "gps-outage-2", "start_s": 12.0, "end_s": 14.0}
 
 
+def test_phase_gates_can_name_navigation_scores():
+    text = GOOD + '[sensors]\ngps_outages = [[5.0, 10.0]]\n[gates.phases.gps-outage]\npos_horizontal_error_end_m = 300\n'
+    assert parse_scenario(text, "ok.toml").gates == {"phases.gps-outage.pos_horizontal_error_end_m": 300.0}
+
+
 def test_not_toml_and_unreadable(tmp_path):
     assert "bad.toml: not valid TOML" in _errors("[meta\nname=")
     with pytest.raises(ScenarioError, match="cannot read scenario file"):

@@ -84,6 +84,23 @@ def test_navigation_errors_start_at_the_first_fix():
     assert _navigation_errors(truth, est)["pos_horizontal_rms_m"] > 10.0
 
 
+def test_navigation_errors_over_a_span_and_at_its_end():
+    """A position error growing as (t, 0, 0) m: over 2..4 s its horizontal RMS is
+    sqrt(mean(t^2)) of the samples there and its end error 4 m, the last sample's."""
+    from bench.score import _navigation_errors
+    from contracts import Estimate
+
+    truth, t, z3, eye = _still_truth(60)
+    n = len(t)
+    pos = np.column_stack([t, np.zeros(n), np.zeros(n)])
+    est = Estimate(t_s=t, R_body_to_ned=eye, q_wxyz=np.tile([1.0, 0, 0, 0], (n, 1)), euler_rpy_rad=z3, pos_ned_m=pos)
+    v = _navigation_errors(truth, est, from_s=2.0, until_s=4.0 + 1e-9, end_error=True)
+    span = t[(t >= 2.0) & (t <= 4.0 + 1e-9)]
+    assert v["pos_horizontal_rms_m"] == pytest.approx(np.sqrt(np.mean(span**2)))
+    assert v["pos_horizontal_error_end_m"] == pytest.approx(4.0)
+    assert "pos_horizontal_error_end_m" not in _navigation_errors(truth, est), "only asked for per phase"
+
+
 def test_learnt_offsets_are_scored_against_the_injected_ones():
     """The accelerometer offset and the online hard iron an estimator ended with, against the
     injected ones: exact gives 0; 0.1 m/s^2 off on x gives 0.1 m/s^2; a hard-iron estimate
