@@ -8,6 +8,8 @@ What it shows (entity paths, all times on the ``time`` timeline, seconds from sc
   when it has none of its own); ``/world/gps`` every fix, ``/world/gps/latest`` the latest fix
   available to the estimator at the current time.
 - ``/errors``: total, inclination and heading error (deg).
+- ``/navigation_errors/position`` (m), ``/navigation_errors/velocity`` (m/s): the horizontal
+  and vertical error of the estimated position and velocity, when the estimator gives them.
 - ``/euler/truth``, ``/euler/estimate`` (deg); ``/gyro_bias/injected``, ``/gyro_bias/estimate``
   (deg/s).
 - ``/sensors/{gyro,accel,mag,baro,gps_pos,gps_vel}``: the raw streams at their own rates.
@@ -213,6 +215,20 @@ def _estimate_body(rec: rr.RecordingStream, prefix: str, truth: Truth, est: Esti
     _body(rec, f"{prefix}/body", est.t_s, pos, est.q_wxyz, color)
 
 
+def navigation_error_series(truth: Truth, est: Estimate) -> dict[str, np.ndarray]:
+    """The horizontal and vertical error, (N, 2), of the estimated position (m) and velocity
+    (m/s) against the truth at the estimate's times: for each the estimate gives and the truth
+    knows (a recording's may not)."""
+    out = {}
+    for name, field in (("position", "pos_ned_m"), ("velocity", "vel_ned_m_s")):
+        value = getattr(est, field)
+        if value is None or not np.all(np.isfinite(getattr(truth, field))):
+            continue
+        err = value - truth.at(field, est.t_s)
+        out[name] = np.column_stack([np.hypot(err[:, 0], err[:, 1]), np.abs(err[:, 2])])
+    return out
+
+
 def errors_deg(errors) -> np.ndarray:
     """(N, 3): total, inclination, heading error in degrees."""
     return np.degrees(np.stack([errors.total_rad, errors.inclination_rad, errors.heading_rad], axis=1))
@@ -257,12 +273,14 @@ def layout(errors_view, middle: list, info_name: str, error_share: int, with_dia
     )
 
 
-def blueprint(with_diagnostics: bool = True, with_phases: bool = True) -> rrb.Blueprint:
+def blueprint(with_diagnostics: bool = True, with_phases: bool = True, with_navigation: bool = False) -> rrb.Blueprint:
     """The layout a run opens on: the flight on the left, errors and streams on the right."""
     middle = [
         rrb.TimeSeriesView(name="Euler angles, truth and estimate (deg)", origin="/euler"),
         rrb.TimeSeriesView(name="gyro bias, injected and estimated (deg/s)", origin="/gyro_bias"),
     ]
+    if with_navigation:
+        middle.append(rrb.TimeSeriesView(name="position (m) and velocity (m/s) error", origin="/navigation_errors"))
     errors = rrb.TimeSeriesView(name="attitude error (deg)", origin="/errors")
     return layout(errors, middle, "run", 3, with_diagnostics, with_phases)
 
@@ -305,12 +323,15 @@ def write_recording(
     path = Path(path)
     diag = estimate_diagnostics(est, diagnostics)
     phases = bool(phases_of(truth))
-    rec, tmp = open_recording(path, name, name, blueprint(with_diagnostics=bool(diag), with_phases=phases))
+    navigation = navigation_error_series(truth, est)
+    rec, tmp = open_recording(path, name, name, blueprint(bool(diag), phases, bool(navigation)))
     try:
         _info(rec, name, truth, meas, [(est.meta.get("estimator", "estimate"), est)])
         _world(rec, truth, meas)
         _estimate_body(rec, "/world/estimate", truth, est, ESTIMATE_COLOR)
         _series(rec, "/errors", errors.t_s, errors_deg(errors), names=("total", "inclination", "heading"))
+        for kind, values in navigation.items():
+            _series(rec, f"/navigation_errors/{kind}", est.t_s, values, names=(f"{kind} horizontal", f"{kind} vertical"))
         _series(rec, "/euler/truth", truth.t_s, euler_deg(truth.R_body_to_ned), names=[f"{a} truth" for a in _EULER])
         _series(rec, "/euler/estimate", est.t_s, np.degrees(est.euler_rpy_rad), names=[f"{a} estimate" for a in _EULER])
         bias_names = [f"{a} injected" for a in _AXES]

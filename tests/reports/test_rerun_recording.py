@@ -52,9 +52,22 @@ def test_estimated_position_and_diagnostics_are_drawn(tmp_path):
     assert sorted(estimate_diagnostics(est, trace)) == ["accel_trust", "gravity_error_rad", "heading_trust", "mag_rejected"]
     entities = recording_entities(write_recording(tmp_path / "run.rrd", "with diagnostics", truth, meas, est, errors, diagnostics=trace))
     for e in ("/world/estimate/path", "/diagnostics/accel_trust", "/diagnostics/gravity_error_rad", "/diagnostics/heading_trust",
-              "/diagnostics/mag_rejected"):
+              "/diagnostics/mag_rejected", "/navigation_errors/position"):
         assert e in entities, e
     assert "/diagnostics/too_short" not in entities
+    assert "/navigation_errors/velocity" not in entities, "no velocity estimate, no velocity error"
+
+
+def test_navigation_errors_split_horizontal_and_vertical(synthetic):
+    """The synthetic estimate's position is off by (5, -3, 1) m throughout: sqrt(34) m
+    horizontally and 1 m vertically at every sample; an estimate without one gives none."""
+    from reports.rerun_recording import navigation_error_series
+
+    truth, _, est, _ = synthetic_run(10.0, 100.0, with_position=True)
+    series = navigation_error_series(truth, est)
+    assert list(series) == ["position"]
+    np.testing.assert_allclose(series["position"], np.tile([np.sqrt(34.0), 1.0], (len(est), 1)), atol=1e-9)
+    assert navigation_error_series(*synthetic[:1], synthetic[2]) == {}
 
 
 def test_run_without_phases_gps_or_bias_still_records(tmp_path, synthetic):
