@@ -9,7 +9,10 @@ The first run is the reference (the baseline); every other is drawn against it. 
 - ``/errors/{total,inclination,heading}/<run>`` (deg), one series per run in one plot per part;
   ``/errors/delta/<run>``: that run's total error minus the reference's (deg), above zero
   where it is worse.
-- ``/euler/{roll,pitch,yaw}/{truth,<run>}`` (deg), ``/gyro_bias/{x,y,z}/{injected,<run>}`` (deg/s).
+- ``/euler/{roll,pitch,yaw}/{truth,<run>}`` (deg), ``/gyro_bias/{x,y,z}/{injected,<run>}`` (deg/s);
+  where a run learns the accelerometer's offset, ``/accel_offset/{x,y,z}/{injected,<run>}``
+  (m/s^2); where a run gives a position, ``/navigation_errors/position/<run>``, its horizontal
+  error (m).
 - ``/diagnostics/<run>/<name>``, ``/sensors/...``, ``/phases``, ``/info`` as in a run's recording.
 """
 
@@ -39,6 +42,7 @@ from .rerun_recording import (
     estimate_diagnostics,
     euler_deg,
     layout,
+    navigation_error_series,
     open_recording,
     phases_of,
 )
@@ -62,7 +66,8 @@ def entity_names(labels: Sequence[str]) -> list[str]:
     return out
 
 
-def comparison_blueprint(with_diagnostics: bool = False, with_phases: bool = True) -> rrb.Blueprint:
+def comparison_blueprint(with_diagnostics: bool = False, with_phases: bool = True, with_navigation: bool = False,
+                         with_accel_offset: bool = False) -> rrb.Blueprint:
     errors = rrb.Vertical(
         rrb.TimeSeriesView(name="total attitude error (deg)", origin="/errors/total"),
         rrb.Tabs(
@@ -73,6 +78,10 @@ def comparison_blueprint(with_diagnostics: bool = False, with_phases: bool = Tru
     )
     middle = [rrb.TimeSeriesView(name=f"{a} (deg)", origin=f"/euler/{a}") for a in _EULER]
     middle += [rrb.TimeSeriesView(name=f"gyro bias {a} (deg/s)", origin=f"/gyro_bias/{a}") for a in _AXES]
+    if with_accel_offset:
+        middle += [rrb.TimeSeriesView(name=f"accelerometer offset {a} (m/s^2)", origin=f"/accel_offset/{a}") for a in _AXES]
+    if with_navigation:
+        middle.append(rrb.TimeSeriesView(name="horizontal position error (m)", origin="/navigation_errors/position"))
     return layout(errors, middle, "runs", 5, with_diagnostics, with_phases)
 
 
@@ -99,8 +108,11 @@ def write_comparison(
     labels = [r[0] for r in runs]
     keys = entity_names(labels)
     diags = [estimate_diagnostics(est, extra) for _, est, _, extra in runs]
+    navigation = [navigation_error_series(truth, est) for _, est, _, _ in runs]
+    with_offset = any(est.accel_offset_m_s2 is not None for _, est, _, _ in runs)
     rec, tmp = open_recording(
-        Path(path), name, f"compare {name}", comparison_blueprint(any(diags), bool(phases_of(truth)))
+        Path(path), name, f"compare {name}",
+        comparison_blueprint(any(diags), bool(phases_of(truth)), any("position" in n for n in navigation), with_offset),
     )
     try:
         _info(rec, name, truth, meas, [(label, est) for label, est, _, _ in runs])
@@ -111,8 +123,12 @@ def write_comparison(
         bias_t, bias = _changes(meas.imu_t_s, np.degrees(meas.injected_gyro_bias_rad_s))
         for i, a in enumerate(_AXES):
             _series(rec, f"/gyro_bias/{a}/injected", bias_t, bias[:, i], names=["injected"], colors=[TRUTH_COLOR])
+        if with_offset:
+            offset_t, offset = _changes(meas.imu_t_s, meas.injected_accel_bias_m_s2)
+            for i, a in enumerate(_AXES):
+                _series(rec, f"/accel_offset/{a}/injected", offset_t, offset[:, i], names=["injected"], colors=[TRUTH_COLOR])
         ref_errors = runs[0][2]
-        for k, ((label, est, errors, _), key, diag) in enumerate(zip(runs, keys, diags)):
+        for k, ((label, est, errors, _), key, diag, nav) in enumerate(zip(runs, keys, diags, navigation)):
             color = PALETTE[k % len(PALETTE)]
             _estimate_body(rec, f"/world/{key}", truth, est, color)
             for part in _PARTS:
@@ -129,6 +145,12 @@ def write_comparison(
                 b = np.degrees(est.gyro_bias_rad_s)
                 for i, a in enumerate(_AXES):
                     _series(rec, f"/gyro_bias/{a}/{key}", est.t_s, b[:, i], names=[label], colors=[color])
+            if est.accel_offset_m_s2 is not None:
+                offset_t, offset = _changes(est.t_s, est.accel_offset_m_s2)
+                for i, a in enumerate(_AXES):
+                    _series(rec, f"/accel_offset/{a}/{key}", offset_t, offset[:, i], names=[label], colors=[color])
+            if "position" in nav:
+                _series(rec, f"/navigation_errors/position/{key}", est.t_s, nav["position"][:, 0], names=[label], colors=[color])
             _log_diagnostics(rec, f"/diagnostics/{key}", est, diag, label=label)
         _sensors(rec, meas)
         _phases(rec, truth)

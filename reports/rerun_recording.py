@@ -11,7 +11,8 @@ What it shows (entity paths, all times on the ``time`` timeline, seconds from sc
 - ``/navigation_errors/position`` (m), ``/navigation_errors/velocity`` (m/s): the horizontal
   and vertical error of the estimated position and velocity, when the estimator gives them.
 - ``/euler/truth``, ``/euler/estimate`` (deg); ``/gyro_bias/injected``, ``/gyro_bias/estimate``
-  (deg/s).
+  (deg/s); ``/accel_offset/injected``, ``/accel_offset/estimate`` (m/s^2), when the estimator
+  learns the accelerometer's offset.
 - ``/sensors/{gyro,accel,mag,baro,gps_pos,gps_vel}``: the raw streams at their own rates.
 - ``/diagnostics/<name>``: the estimator's per-sample diagnostics (trust weights, error
   magnitudes), when it gives any: extra per-sample fields of the Estimate, or a dict passed in.
@@ -47,7 +48,8 @@ ESTIMATE_COLOR = [220, 70, 70]
 GPS_COLOR = [240, 180, 40]
 # the Estimate's own fields; any other per-sample array in it is a diagnostic
 STANDARD_ESTIMATE_FIELDS = frozenset(
-    {"t_s", "R_body_to_ned", "q_wxyz", "euler_rpy_rad", "gyro_bias_rad_s", "vel_ned_m_s", "pos_ned_m", "meta"}
+    {"t_s", "R_body_to_ned", "q_wxyz", "euler_rpy_rad", "gyro_bias_rad_s", "vel_ned_m_s", "pos_ned_m", "accel_offset_m_s2",
+     "meta"}
 )
 
 
@@ -273,7 +275,8 @@ def layout(errors_view, middle: list, info_name: str, error_share: int, with_dia
     )
 
 
-def blueprint(with_diagnostics: bool = True, with_phases: bool = True, with_navigation: bool = False) -> rrb.Blueprint:
+def blueprint(with_diagnostics: bool = True, with_phases: bool = True, with_navigation: bool = False,
+              with_accel_offset: bool = False) -> rrb.Blueprint:
     """The layout a run opens on: the flight on the left, errors and streams on the right."""
     middle = [
         rrb.TimeSeriesView(name="Euler angles, truth and estimate (deg)", origin="/euler"),
@@ -281,6 +284,8 @@ def blueprint(with_diagnostics: bool = True, with_phases: bool = True, with_navi
     ]
     if with_navigation:
         middle.append(rrb.TimeSeriesView(name="position (m) and velocity (m/s) error", origin="/navigation_errors"))
+    if with_accel_offset:
+        middle.append(rrb.TimeSeriesView(name="accelerometer offset, injected and estimated (m/s^2)", origin="/accel_offset"))
     errors = rrb.TimeSeriesView(name="attitude error (deg)", origin="/errors")
     return layout(errors, middle, "run", 3, with_diagnostics, with_phases)
 
@@ -324,7 +329,7 @@ def write_recording(
     diag = estimate_diagnostics(est, diagnostics)
     phases = bool(phases_of(truth))
     navigation = navigation_error_series(truth, est)
-    rec, tmp = open_recording(path, name, name, blueprint(bool(diag), phases, bool(navigation)))
+    rec, tmp = open_recording(path, name, name, blueprint(bool(diag), phases, bool(navigation), est.accel_offset_m_s2 is not None))
     try:
         _info(rec, name, truth, meas, [(est.meta.get("estimator", "estimate"), est)])
         _world(rec, truth, meas)
@@ -338,6 +343,10 @@ def write_recording(
         _series(rec, "/gyro_bias/injected", *_changes(meas.imu_t_s, np.degrees(meas.injected_gyro_bias_rad_s)), names=bias_names)
         if est.gyro_bias_rad_s is not None:
             _series(rec, "/gyro_bias/estimate", est.t_s, np.degrees(est.gyro_bias_rad_s), names=[f"{a} estimate" for a in _AXES])
+        if est.accel_offset_m_s2 is not None:
+            _series(rec, "/accel_offset/injected", *_changes(meas.imu_t_s, meas.injected_accel_bias_m_s2),
+                    names=[f"{a} injected" for a in _AXES])
+            _series(rec, "/accel_offset/estimate", *_changes(est.t_s, est.accel_offset_m_s2), names=[f"{a} estimate" for a in _AXES])
         _log_diagnostics(rec, "/diagnostics", est, diag)
         _sensors(rec, meas)
         _phases(rec, truth)

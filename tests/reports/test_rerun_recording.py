@@ -46,15 +46,16 @@ def test_estimated_position_and_diagnostics_are_drawn(tmp_path):
     truth, meas, est, errors = synthetic_run(10.0, 100.0, with_position=True)
     n = len(est)
     fields = {f.name: getattr(est, f.name) for f in dataclasses.fields(Estimate)}
-    fields.update(accel_trust=np.linspace(1, 0, n), gravity_error_rad=np.zeros(n))
+    fields.update(accel_trust=np.linspace(1, 0, n), gravity_error_rad=np.zeros(n), accel_offset_m_s2=np.full((n, 3), 0.1))
     est = EstimateWithMore(**fields, mag_rejected=np.zeros(n))
     trace = {"heading_trust": np.ones(n), "too_short": np.ones(3)}  # a wrong-length array is left out
     assert sorted(estimate_diagnostics(est, trace)) == ["accel_trust", "gravity_error_rad", "heading_trust", "mag_rejected"]
     entities = recording_entities(write_recording(tmp_path / "run.rrd", "with diagnostics", truth, meas, est, errors, diagnostics=trace))
     for e in ("/world/estimate/path", "/diagnostics/accel_trust", "/diagnostics/gravity_error_rad", "/diagnostics/heading_trust",
-              "/diagnostics/mag_rejected", "/navigation_errors/position"):
+              "/diagnostics/mag_rejected", "/navigation_errors/position", "/accel_offset/estimate", "/accel_offset/injected"):
         assert e in entities, e
     assert "/diagnostics/too_short" not in entities
+    assert "/diagnostics/accel_offset_m_s2" not in entities, "the learnt offset has its own panel"
     assert "/navigation_errors/velocity" not in entities, "no velocity estimate, no velocity error"
 
 
