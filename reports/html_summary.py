@@ -27,7 +27,11 @@ import numpy as np
 
 from contracts import Scores, write_atomically
 
+from .summary import outage_end_errors_m
+
 PLOTS_DIR = "plots"
+# not a score of its own: the largest of a run's GPS outages' end errors (reports.summary)
+OUTAGE_DRIFT = "outage_drift_m"
 # the scores shown in the table, in order: (name, column header)
 TABLE_SCORES = (
     ("total_rms_deg", "total RMS"),
@@ -38,6 +42,7 @@ TABLE_SCORES = (
     ("convergence_time_s", "converged (s)"),
     ("gyro_bias_error_end_deg_s", "bias err (deg/s)"),
     ("pos_horizontal_rms_m", "pos. RMS (m)"),
+    (OUTAGE_DRIFT, "outage drift (m)"),
     ("accel_offset_error_end_m_s2", "accel offset err (m/s^2)"),
     ("mag_offset_error_end_ratio", "hard-iron err (of field)"),
     ("mag_soft_iron_error_end_ratio", "soft-iron err"),
@@ -247,7 +252,9 @@ def render_html(out_dir: Path, runs: Sequence[RunSummary], comparisons=None, plo
         + ('<th class="l">vs baseline</th>' if comparisons else "") + "</tr></thead><tbody>",
     ]
     for r in sorted(runs, key=lambda r: (r.scenario, r.estimator, r.seed)):
-        cells = "".join(f"<td>{_fmt(r.scores.values.get(name))}</td>" for name, _ in TABLE_SCORES)
+        drift = outage_end_errors_m(r.scores.values)
+        shown = {**r.scores.values, OUTAGE_DRIFT: max(drift.values())} if drift else r.scores.values
+        cells = "".join(f"<td>{_fmt(shown.get(name))}</td>" for name, _ in TABLE_SCORES)
         verdict = ""
         if comparisons:
             v = group_verdict.get((r.scenario, r.estimator))

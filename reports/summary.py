@@ -35,11 +35,17 @@ def run_summary(name: str, description: str, provenance: str, runs: list[tuple[s
             extras.append(f"soft-iron error {100 * v['mag_soft_iron_error_end_ratio']:.1f} %")
         if "pos_horizontal_rms_m" in v:
             extras.append(f"horizontal position RMS {v['pos_horizontal_rms_m']:.2f} m")
-        for key in sorted(k for k in v if k.startswith(f"phases.{_OUTAGE_PHASE}") and k.endswith(_END_ERROR)):
-            phase = key.removeprefix("phases.").removesuffix(_END_ERROR)
-            extras.append(f"horizontal position error at the end of {phase} {v[key]:.1f} m")
+        for phase, error_m in outage_end_errors_m(v).items():
+            extras.append(f"horizontal position error at the end of {phase} {error_m:.1f} m")
         lines.append(f"  {'':<{width}}  " + "; ".join(extras))
     return "\n".join(lines)
+
+
+def outage_end_errors_m(values: dict[str, float]) -> dict[str, float]:
+    """Each GPS outage phase's horizontal position error at its end (the dead-reckoning drift),
+    by phase name."""
+    keys = sorted(k for k in values if k.startswith(f"phases.{_OUTAGE_PHASE}") and k.endswith(_END_ERROR))
+    return {k.removeprefix("phases.").removesuffix(_END_ERROR): values[k] for k in keys}
 
 
 def suite_markdown(rows: list[tuple[str, str, int, Scores]]) -> str:

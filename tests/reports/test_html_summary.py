@@ -67,6 +67,20 @@ def test_page_holds_scores_gates_deltas_plots_and_links(suite):
     assert len(pngs) == 2 and all(p.stat().st_size > 5000 for p in pngs)
 
 
+def test_outage_drift_column_shows_the_worst_outage(tmp_path, suite):
+    """A run with two GPS outages shows the larger of their end errors; one without, a dash."""
+    _, _, runs = suite
+    values = {**runs[0].scores.values, "phases.gps-outage-1.pos_horizontal_error_end_m": 12.5,
+              "phases.gps-outage-2.pos_horizontal_error_end_m": 42.0}
+    with_outages = dataclasses.replace(runs[0], scores=dataclasses.replace(runs[0].scores, values=values), rrd=None)
+    without = dataclasses.replace(runs[1], rrd=None)
+    text = write_html_summary(tmp_path, [with_outages, without], []).read_text()
+    rows = re.findall(r"<tr>.*?</tr>", text.split('id="scores"')[1])
+    column = re.findall(r"<th[^>]*>([^<]*)</th>", rows[0]).index("outage drift (m)")
+    cells = [re.findall(r"<td[^>]*>(.*?)</td>", row) for row in rows[1:]]
+    assert [c[column] for c in cells] == ["42.000", "-"]
+
+
 def test_page_needs_no_network(suite):
     _, page, _ = suite
     text = page.read_text()
