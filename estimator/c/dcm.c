@@ -356,6 +356,22 @@ static dcm_real gather_gravity_evidence(dcm_state *state, const dcm_real u_earth
     return dir_norm;
 }
 
+/* How far the gravity reference's error (an earth-axes correction, north and east) agrees with
+ * GPS's, low-passed: 1 when they are equal, 0 when they differ by as much as gravity's own. A
+ * gyro offset tilts both alike; an acceleration fools gravity only, and in turbulence a GPS
+ * delay off by tens of ms puts errors on GPS only. */
+static dcm_real gps_agreement(const dcm_state *state, const dcm_real gravity_error_e[2])
+{
+    dcm_real gx = gravity_error_e[0], gy = gravity_error_e[1];
+    dcm_real dx = gx - state->gps_error_lp_rad[0], dy = gy - state->gps_error_lp_rad[1];
+    dcm_real g2 = gx * gx + gy * gy;
+    if (!(g2 > TINY)) {
+        return DCM_REAL(1); /* nothing to learn from either way */
+    }
+    dcm_real agree = DCM_REAL(1) - dcm_sqrt((dx * dx + dy * dy) / g2);
+    return agree > DCM_REAL(0) ? agree : DCM_REAL(0);
+}
+
 /* Learn the accelerometer's magnitude in quiet motion (g, give or take what the sensor's own
  * offset and scale add), so the evidence test can be tight. Only while gravity agrees with the
  * DCM, is fully trusted and its direction has held still for a filter time. */
@@ -1153,11 +1169,13 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
             glp[i] += kg * (norm * u_earth[i] - glp[i]);
         }
         dcm_real glp_norm = dcm_norm3(glp);
-        dcm_real error[3];
+        dcm_real error[3], error_e[2] = {0, 0}; /* error_e: the correction in earth axes (north, east) */
         dcm_real sin_error, cos_error;
         if (glp_norm > TINY) {
             dcm_real inv_g = DCM_REAL(1) / glp_norm;
             dcm_real ex = glp[1] * inv_g, ey = -glp[0] * inv_g;
+            error_e[0] = ex;
+            error_e[1] = ey;
             for (int j = 0; j < 3; j++) {
                 error[j] = state->R[0][j] * ex + state->R[1][j] * ey;
             }
@@ -1197,12 +1215,18 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
         } else {
             learn_accel_norm(state, trust, dt);
         }
+        dcm_real learn_trust = trust; /* the integrator's */
         if (state->gps_tilt_active > DCM_REAL(0)) {
             /* GPS tilt is free of the accelerations that fool the plain gravity reference. */
             trust *= DCM_REAL(1) - (DCM_REAL(1) - s->gps_gravity_trust_ratio) * state->gps_tilt_active;
+            /* Start-up is there to find the offset, which GPS alone cannot when it is large (a
+             * start in the air without a boot calibration): its proportional path leaves an
+             * error of offset / kp, beyond the integrator's gate. Start-up learns from gravity
+             * as far as GPS agrees with it instead. */
+            learn_trust = d->in_startup ? learn_trust * gps_agreement(state, error_e) : trust;
         }
         d->accel_trust = trust;
-        if (trust > DCM_REAL(0)) {
+        if (trust > DCM_REAL(0) || learn_trust > DCM_REAL(0)) {
             dcm_real startup_now = startup_factor(state); /* after any recovery just begun */
             dcm_real gain = startup_now * spin_factor;
             d->gain_factor = gain;
@@ -1228,7 +1252,7 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
                 dcm_real startup_ki = quiet ? startup_now : DCM_REAL(1);
                 dcm_real noise_factor = DCM_REAL(1) / (DCM_REAL(1) + noise2 / noise_ref2);
                 integrate_bias(state, error,
-                               s->gravity_ki_per_s2 * startup_ki * startup_ki * trust * trust * noise_factor * w * dt);
+                               s->gravity_ki_per_s2 * startup_ki * startup_ki * learn_trust * learn_trust * noise_factor * w * dt);
             }
             d->gravity_correction_applied = true;
         }
