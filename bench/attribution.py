@@ -9,6 +9,7 @@ source's row is its score minus the all-off score, averaged over seeds.
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 
@@ -18,7 +19,7 @@ from sensors.settings import Overrides, Parts, SensorSettings
 
 from .cache import Cache
 from .estimators import resolve
-from .pipeline import get_truth, with_seed
+from .pipeline import get_truth, with_seed, with_sensor_phases
 from .scenario import load_scenario
 from .score import score
 
@@ -52,6 +53,10 @@ SOURCES: dict[str, tuple[dict[str, tuple[str, ...]], dict]] = {
     "baro noise": ({"baro": ("noise_pa", "lsb_pa")}, {}),
 }
 SHOWN = ("total_rms_deg", "inclination_rms_deg", "heading_rms_deg", "total_max_deg")
+# shown as well where every run has them (an estimator that navigates): position RMS, and
+# each GPS outage's position error at its end, the dead-reckoning drift
+NAVIGATION_SHOWN = ("pos_horizontal_rms_m",)
+_OUTAGE_END = re.compile(r"phases\.gps-outage(-\d+)?\.pos_horizontal_error_end_m")
 
 
 def _settings_with(real_settings: SensorSettings, fields: dict[str, tuple[str, ...]], extra: dict) -> SensorSettings:
@@ -84,6 +89,7 @@ class Attribution:
     all_off: dict[str, float]
     all_on: dict[str, float]
     added: dict[str, dict[str, float]]  # source -> score -> mean increase over all-off
+    shown: tuple[str, ...] = SHOWN  # the scores, in column order
 
 
 def attribute(path, estimator_spec: str = "dcm", seeds: int = 3, cache: Cache | None = None) -> Attribution:
@@ -92,32 +98,46 @@ def attribute(path, estimator_spec: str = "dcm", seeds: int = 3, cache: Cache | 
     cache = cache or Cache()
     seed_list = list(range(scenario.meta.seed, scenario.meta.seed + seeds))
 
-    def mean_scores(settings: SensorSettings) -> dict[str, float]:
+    def scores_of(settings: SensorSettings) -> list[dict[str, float]]:
         rows = []
         for seed in seed_list:
             sc = with_seed(scenario, seed)
-            truth, _, _ = get_truth(sc, cache)
+            truth = with_sensor_phases(get_truth(sc, cache)[0], sc)
             meas = sensors.simulate(truth, settings, seed)
             rows.append(score(truth, meas, run(meas)).values)
-        return {k: float(np.mean([r[k] for r in rows])) for k in SHOWN}
+        return rows
 
-    off = mean_scores(_settings_with(scenario.sensors, {}, {}))
-    on = mean_scores(scenario.sensors)
-    added = {}
-    for source, (fields, extra) in SOURCES.items():
-        with_source = mean_scores(_settings_with(scenario.sensors, fields, extra))
-        added[source] = {k: with_source[k] - off[k] for k in SHOWN}
-    return Attribution(scenario.meta.name, label, seed_list, off, on, added)
+    def mean(rows: list[dict[str, float]], shown: tuple[str, ...]) -> dict[str, float]:
+        return {k: float(np.mean([r[k] for r in rows])) for k in shown}
+
+    off_rows = scores_of(_settings_with(scenario.sensors, {}, {}))
+    on_rows = scores_of(scenario.sensors)
+    sources = {source: scores_of(_settings_with(scenario.sensors, fields, extra)) for source, (fields, extra) in SOURCES.items()}
+    everywhere = set.intersection(*(set(r) for rows in (off_rows, on_rows, *sources.values()) for r in rows))
+    shown = SHOWN + tuple(k for k in NAVIGATION_SHOWN if k in everywhere) + tuple(
+        sorted(k for k in everywhere if _OUTAGE_END.fullmatch(k)))
+    off = mean(off_rows, shown)
+    added = {source: {k: v - off[k] for k, v in mean(rows, shown).items()} for source, rows in sources.items()}
+    return Attribution(scenario.meta.name, label, seed_list, off, mean(on_rows, shown), added, shown)
+
+
+def _column(score_name: str) -> str:
+    """A column's header: the score's name, with its unit; an outage's drift by its phase."""
+    outage = _OUTAGE_END.fullmatch(score_name)
+    if outage:
+        return f"{score_name.split('.')[1]} drift_m"
+    return score_name
 
 
 def format_attribution(a: Attribution) -> str:
-    head = f"{'error source':<34}" + "".join(f"{k:>22}" for k in SHOWN)
+    head = f"{'error source':<34}" + "".join(f"{_column(k):>22}" for k in a.shown)
     lines = [
-        f"{a.scenario}, estimator {a.estimator}, seeds {a.seeds[0]}..{a.seeds[-1]}: what each error source adds (deg)",
+        f"{a.scenario}, estimator {a.estimator}, seeds {a.seeds[0]}..{a.seeds[-1]}: what each error source adds "
+        "(in each score's unit)",
         head,
-        f"{'(all sources off)':<34}" + "".join(f"{a.all_off[k]:>22.3f}" for k in SHOWN),
+        f"{'(all sources off)':<34}" + "".join(f"{a.all_off[k]:>22.3f}" for k in a.shown),
     ]
     for source, row in sorted(a.added.items(), key=lambda kv: -kv[1]["total_rms_deg"]):
-        lines.append(f"{source:<34}" + "".join(f"{row[k]:>+22.3f}" for k in SHOWN))
-    lines.append(f"{'(all sources on: the scenario)':<34}" + "".join(f"{a.all_on[k]:>22.3f}" for k in SHOWN))
+        lines.append(f"{source:<34}" + "".join(f"{row[k]:>+22.3f}" for k in a.shown))
+    lines.append(f"{'(all sources on: the scenario)':<34}" + "".join(f"{a.all_on[k]:>22.3f}" for k in a.shown))
     return "\n".join(lines)

@@ -105,6 +105,12 @@ def get_measurements(scenario: Scenario, truth: Truth, truth_key_: str, cache: C
     return meas
 
 
+def with_sensor_phases(truth: Truth, scenario: Scenario) -> Truth:
+    """Truth with the scenario's sensor fault windows (GPS outages, magnetic disturbances)
+    among its phases, to be scored apart: the cached flight knows only its manoeuvres."""
+    return dataclasses.replace(truth, meta={**truth.meta, "phases": truth.meta.get("phases", []) + scenario.sensor_phases()})
+
+
 def with_seed(scenario: Scenario, seed: int) -> Scenario:
     return scenario.model_copy(update={"meta": scenario.meta.model_copy(update={"seed": seed})})
 
@@ -139,8 +145,7 @@ def run_scenario(
         t = time.perf_counter()
         meas = get_measurements(scenario, truth, tkey, cache)
         timings["sensors"] = time.perf_counter() - t
-    # the sensors' fault windows are phases too (the cached flight knows only its manoeuvres)
-    truth = dataclasses.replace(truth, meta={**truth.meta, "phases": truth.meta.get("phases", []) + scenario.sensor_phases()})
+    truth = with_sensor_phases(truth, scenario)
     runs = []
     for label, fn in resolved:
         t = time.perf_counter()

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from bench.attribution import attribute, format_attribution
+from bench.attribution import SHOWN, attribute, format_attribution
 from bench.cache import Cache
 from bench.scenario import shipped_scenarios_dir
 
@@ -20,3 +20,18 @@ def test_sources_act_where_their_physics_says(tmp_path):
         assert all(abs(v) < 1e-9 for v in a.added[source].values()), source
     text = format_attribution(a)
     assert "(all sources off)" in text and "hard iron" in text
+    assert a.shown == SHOWN, "an estimator without position shows the attitude only"
+
+
+def test_navigating_estimator_shows_position_and_outage_drift(tmp_path):
+    """With GPS aiding and a GPS outage, attribution also splits the position RMS and the
+    drift at the outage's end: with every source off the position error is the estimator's
+    own (under 0.5 m), and the GPS receiver's noise adds to the position RMS."""
+    scenario = tmp_path / "outage.toml"
+    scenario.write_text((shipped_scenarios_dir() / "smoke-short.toml").read_text() + "\n[sensors]\ngps_outages = [[10.0, 16.0]]\n")
+    a = attribute(scenario, "dcm", seeds=1, cache=Cache(tmp_path / "cache"))
+    drift = "phases.gps-outage.pos_horizontal_error_end_m"
+    assert a.shown == (*SHOWN, "pos_horizontal_rms_m", drift)
+    assert a.all_off["pos_horizontal_rms_m"] < 0.5 and a.all_off[drift] < 0.5
+    assert a.added["GPS noise"]["pos_horizontal_rms_m"] > 0.2
+    assert "gps-outage drift_m" in format_attribution(a)
