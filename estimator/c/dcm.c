@@ -1444,7 +1444,9 @@ void dcm_update_mag(dcm_state *state, double t_s, const dcm_real mag_raw_uT[3])
      * gravity distrusted, it pauses rather than learn the tilt error as a yaw offset, unless
      * GPS keeps tilt (then the vector comparison above is free of that). */
     dcm_real tilt_trust = d->gravity_rejected ? DCM_REAL(0) : d->accel_trust;
-    tilt_trust = w > tilt_trust ? w : tilt_trust;
+    /* In start-up, which has the offset to find, tilt is trusted as far as GPS keeps it. */
+    dcm_real gps_tilt = d->in_startup ? state->gps_tilt_active : w;
+    tilt_trust = gps_tilt > tilt_trust ? gps_tilt : tilt_trust;
     if (state->spin2_rad2_s2 <= state->spin_integral_limit2 && cos_error >= state->cos_heading_reject &&
         tilt_trust > DCM_REAL(0)) {
         integrate_bias(state, error_body, s->heading_ki_per_s2 * startup_ki * startup_ki * trust * tilt_trust * dt);

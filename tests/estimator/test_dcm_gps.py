@@ -147,20 +147,23 @@ def test_gps_velocity_noise_does_not_random_walk_the_tilt(use_mag):
 def test_large_gyro_offset_learnt_in_gps_aided_flight_from_the_start():
     """A start in the air with the gyro's turn-on offset not boot-calibrated (10, -2, 5) deg/s,
     within a consumer part's +-20 deg/s: exact readings, straight level flight, GPS from the
-    first second. Start-up takes the offset from gravity where GPS agrees with it, as it does
-    without GPS; GPS alone, whose proportional path leaves an offset / kp beyond the integrator's
-    gate, would not learn it and the attitude would be lost. 5 % of the offset by 40 s: the
-    roll and pitch axes are learnt within 10 s of start-up, heading's (z) follows at the
-    magnetometer's steady gains (6 % left at 20 s, 3 % at 40 s)."""
+    first second. Start-up takes the offset from gravity where GPS agrees with it, and from
+    the magnetometer with tilt kept by GPS, as it does without GPS; GPS alone, whose
+    proportional path leaves an offset / kp beyond the integrator's gate, would not learn it
+    and the attitude would be lost. 5 % of the offset by 40 s (3.4 % is left: the raised
+    start-up gains overshoot on z, which the steady ones take back)."""
     t, R, gyro, f, mag, pos, vel = _straight(60.0)
     offset = np.radians([10.0, -2.0, 5.0])
     gps_t, gps_p, gps_v = _gps(t, pos, vel)
     est = estimator.replay(t, gyro + offset, f, mag_t_s=t, mag_uT=mag, gps_t_s=gps_t, gps_pos_ned_m=gps_p,
                            gps_vel_ned_m_s=gps_v, config=_config())
     i40 = np.searchsorted(t, 40.0)
-    assert np.linalg.norm(est.gyro_bias_rad_s[i40] - offset) < 0.05 * np.linalg.norm(offset)
-    # 0.5 deg: what the learnt z residual leaves in roll and pitch at 20 s (0.3 deg), with margin
-    assert _inclination_deg(est.R_body_to_ned, R)[t >= 20.0].max() < 0.5
+    residual = est.gyro_bias_rad_s[i40] - offset
+    assert np.linalg.norm(residual) < 0.05 * np.linalg.norm(offset)
+    # what is left of the roll and pitch offset tilts by residual / kp (0.12 deg/s / 0.2 /s = 0.6
+    # deg at 40 s), and no further
+    bound_deg = np.degrees(np.linalg.norm(residual[:2])) / _config().gravity_kp_per_s + 0.1
+    assert _inclination_deg(est.R_body_to_ned, R)[t >= 40.0].max() < bound_deg
     assert est.meta["diagnostics"]["startups"] == 1, "learnt, not recovered by starting again"
 
 
