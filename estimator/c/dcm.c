@@ -1239,8 +1239,16 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
             /* Conditional integration (anti-windup): an error beyond the rejection angle is a
              * transient or a disturbance, not an offset, and a partly trusted reference is
              * mostly acceleration: the integrator learns in proportion to trust squared, so it
-             * pauses in turns and pushes while the proportional path still acts. */
-            if (integrate && cos_error >= state->cos_gravity_reject) {
+             * pauses in turns and pushes while the proportional path still acts. At rest in
+             * the start-up that follows a levelling (not a recovery's, whose attitude was
+             * lost) the error is the offset's alone, and the limit is what an offset can leave
+             * under the raised proportional gain: offset / kp up to the bias clamp (0.2 rad),
+             * with half again for margin. A turn-on offset above about 16 deg/s leaves more
+             * than the rejection angle, and held there it would never be learnt. */
+            bool finding_offset = d->in_startup && quiet && !d->gravity_recovering;
+            dcm_real offset_error_max = DCM_REAL(1.5) * s->gyro_bias_limit_rad_s / (s->gravity_kp_per_s * startup_now + TINY);
+            if (integrate && (cos_error >= state->cos_gravity_reject ||
+                              (finding_offset && sin_error < offset_error_max && cos_error > DCM_REAL(0)))) {
                 /* Beyond integral_error_limit_rad (out of start-up and fast spin) the
                  * integrator holds: an offset being followed leaves offset / kp, a sudden
                  * sustained acceleration (a take-off run) a larger error. */

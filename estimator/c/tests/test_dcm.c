@@ -168,7 +168,10 @@ static void test_tilted_start_is_levelled_and_held(void)
 }
 
 /* scale 1: typical residual offsets after a boot calibration; scale 8: a consumer part's
- * turn-on offset with none (9 deg/s on y, 12 deg/s in all; the datasheet allows 20 per axis). */
+ * turn-on offset with none (9 deg/s on y, 12 deg/s in all; the datasheet allows 20 per axis);
+ * scale 17: the datasheet's bound on y (19.5 deg/s, 26 in all), whose error under start-up's
+ * proportional path alone (offset / 2 /s, 11 deg of tilt) is beyond the rejection angle:
+ * learnt because at rest start-up integrates whatever the error. */
 static void test_gyro_offset_learnt_at_rest(double scale)
 {
     const double bias[3] = {0.01 * scale, -0.02 * scale, 0.015 * scale}; /* rad/s */
@@ -199,7 +202,11 @@ static void test_gyro_offset_learnt_at_rest(double scale)
     }
     dcm_real R[3][3];
     dcm_get_dcm(&st, &R[0][0]);
-    CHECK(angle_between(R, truth) < 0.1 * DEG, "offset x%g: attitude error %.3g deg", scale, angle_between(R, truth) / DEG);
+    /* Once start-up ends the loop is linear: what is left of the attitude error at 60 s
+     * scales with the offset (0.0064 deg per deg/s of it at scale 8, 0.0072 at 17). */
+    double offset_deg_s = sqrt(bias[0] * bias[0] + bias[1] * bias[1] + bias[2] * bias[2]) / DEG;
+    double bound_deg = fmax(0.1, 0.01 * offset_deg_s);
+    CHECK(angle_between(R, truth) < bound_deg * DEG, "offset x%g: attitude error %.3g deg", scale, angle_between(R, truth) / DEG);
 }
 
 static void test_heading_converges_from_90_deg(void)
@@ -726,6 +733,7 @@ int main(void)
     test_tilted_start_is_levelled_and_held();
     test_gyro_offset_learnt_at_rest(1.0);
     test_gyro_offset_learnt_at_rest(8.0);
+    test_gyro_offset_learnt_at_rest(17.0);
     test_heading_converges_from_90_deg();
     test_non_finite_inputs_rejected();
     test_time_faults_and_broken_dcm_recover();
