@@ -103,8 +103,8 @@ typedef struct {
     /* Rest: the accelerometer within rest_accel_m_s2 of its low-passed value, sample after
      * sample, and the bias-corrected rate below rest_rate_rad_s, or the gyro within it of its
      * low-passed value while the magnetometer's field holds still in body axes: a still gyro
-     * reads its offset, which may be large (offsets up to about 15 deg/s per axis are learnt
-     * without a boot calibration). When motion begins after rest_time_s at rest in start-up,
+     * reads its offset, which may be large (offsets up to a consumer part's 20 deg/s per
+     * axis are learnt without a boot calibration). When motion begins after rest_time_s at rest in start-up,
      * start-up ends: tilt and offset were found at rest, and
      * raised gains (which never reject) would follow a take-off run's false tilt. Start-up
      * raises the integral gains only at rest (the rest test held for motion_filter_time_s)
