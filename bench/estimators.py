@@ -41,8 +41,15 @@ def run_dcm(
 ) -> Estimate:
     """The DCM estimator, told only what a user would configure (the local declination, a
     magnetometer calibration; the GPS delay stays the receiver-class default, never the true
-    one in meta)."""
-    config = estimator.DcmConfig(**{"mag_declination_rad": meas.meta["mag_declination_rad"], **overrides})
+    one in meta), and where the field came from the world magnetic model (a simulation, not
+    a recording's readings at rest) the model's magnitude and inclination, as a flight
+    controller holds them for its position."""
+    model = {}
+    if "earth_field_from" not in meas.meta:
+        field = np.asarray(meas.meta["earth_field_ned_uT"], dtype=float)
+        model = {"mag_field_uT": float(np.linalg.norm(field)),
+                 "mag_inclination_rad": float(np.arctan2(field[2], np.hypot(field[0], field[1])))}
+    config = estimator.DcmConfig(**{"mag_declination_rad": meas.meta["mag_declination_rad"], **model, **overrides})
     if mag_calibration is not None:
         config = mag_calibration.configure(config)
     streams = dict(mag_t_s=meas.mag_t_s, mag_uT=meas.mag_uT) if use_mag else {}

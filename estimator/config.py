@@ -70,6 +70,13 @@ class DcmConfig:
     # by more than mag_field_tolerance_ratio (fraction of the magnitude) is not trusted.
     mag_field_tolerance_ratio: float = 0.05
     mag_reference_time_s: float = 30.0
+    # The local field from a world magnetic model (magnitude, uT; 0: none, learnt as above) and
+    # its inclination (dip, down positive): given, a sample off its magnitude or vertical
+    # component by more than mag_model_tolerance_ratio of the magnitude is disturbed however
+    # long it lasts (wide enough to pass an uncalibrated compass's iron).
+    mag_field_uT: float = 0.0
+    mag_inclination_rad: float = 0.0
+    mag_model_tolerance_ratio: float = 0.15
     # Rest: accelerometer within rest_accel_m_s2 of its low-passed value, and the rate below
     # rest_rate_rad_s or the gyro steady within it while the field holds still in body axes
     # (a still gyro reads its offset). Start-up ends when motion follows rest_time_s of rest,
@@ -180,6 +187,7 @@ class DcmConfig:
             "mag_iron_memory_s",
             "gps_course_speed_m_s",
             "gps_course_time_s",
+            "mag_field_uT",
         )
         positive = (
             "gravity_m_s2",
@@ -192,6 +200,7 @@ class DcmConfig:
             "heading_reject_angle_rad",
             "mag_field_tolerance_ratio",
             "mag_reference_time_s",
+            "mag_model_tolerance_ratio",
             "motion_filter_time_s",
             "turn_trust_rate_rad_s",
             "accel_noise_ref_m_s2",
@@ -220,6 +229,8 @@ class DcmConfig:
 
         if not 0 < self.mag_iron_min_turn_rad < math.pi:
             raise ValueError(f"DcmConfig.mag_iron_min_turn_rad must be within 0..pi (exclusive), got {self.mag_iron_min_turn_rad!r}")
+        if not abs(self.mag_inclination_rad) <= math.pi / 2:
+            raise ValueError(f"DcmConfig.mag_inclination_rad must be within -pi/2..pi/2, got {self.mag_inclination_rad!r}")
         if self.gps_delay_s > 0.6:
             raise ValueError(f"DcmConfig.gps_delay_s must be <= 0.6 (the state history), got {self.gps_delay_s!r}")
         for name in (

@@ -42,6 +42,9 @@ dcm_settings dcm_settings_default(void)
     s.recovery_fallback_time_s = DCM_REAL(30);
     s.mag_field_tolerance_ratio = DCM_REAL(0.05);
     s.mag_reference_time_s = DCM_REAL(30);
+    s.mag_field_uT = DCM_REAL(0);
+    s.mag_inclination_rad = DCM_REAL(0);
+    s.mag_model_tolerance_ratio = DCM_REAL(0.15);
     s.rest_rate_rad_s = DCM_REAL(0.05);
     s.rest_accel_m_s2 = DCM_REAL(0.3);
     s.rest_time_s = DCM_REAL(5);
@@ -101,6 +104,7 @@ bool dcm_settings_valid(const dcm_settings *s)
         s->accel_offset_ki_per_s,  s->accel_offset_limit_m_s2,   s->gps_heading_ratio,
         s->gps_mag_vector_ratio,   s->mag_iron_memory_s,         s->gravity_filter_time_s,
         s->mag_iron_min_turn_rad,  s->gps_course_speed_m_s,      s->gps_course_time_s,
+        s->mag_field_uT,           s->mag_inclination_rad,       s->mag_model_tolerance_ratio,
     };
     if (!dcm_all_finite(fields, (int)(sizeof fields / sizeof fields[0])) || !dcm_all_finite(s->mag_hard_iron_uT, 3) ||
         !dcm_all_finite(&s->mag_soft_iron_matrix[0][0], 9)) {
@@ -136,7 +140,8 @@ bool dcm_settings_valid(const dcm_settings *s)
            s->gps_heading_ratio >= 0 && s->gps_heading_ratio <= 1 && s->gps_mag_vector_ratio >= 0 &&
            s->gps_mag_vector_ratio <= 1 && s->mag_iron_memory_s >= 0 && s->mag_iron_min_turn_rad > 0 &&
            s->mag_iron_min_turn_rad < DCM_REAL(3.14159265358979) &&
-           s->gravity_filter_time_s >= 0;
+           s->gravity_filter_time_s >= 0 && s->mag_field_uT >= 0 &&
+           dcm_fabs(s->mag_inclination_rad) <= DCM_REAL(1.5707963267948966) && s->mag_model_tolerance_ratio > 0;
 }
 
 /* A sensor's mean, low-passed: moves mean by k towards x and returns |x - mean|^2, the
@@ -194,6 +199,7 @@ bool dcm_init(dcm_state *state, const dcm_settings *settings)
                                     ? DCM_REAL(-2)
                                     : dcm_cos(s->integral_error_limit_rad);
     state->accel_norm_ref_m_s2 = state->accel_norm_lp_m_s2 = s->gravity_m_s2;
+    state->mag_model_down_uT = s->mag_field_uT * dcm_sin(s->mag_inclination_rad);
     dcm_iron_reset(&state->mag_iron);
     state->accel_dir_lp[2] = state->accel_dir_anchor[2] = DCM_REAL(1);
     begin_startup(state);
@@ -1270,9 +1276,10 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
 }
 
 /* Trust in a magnetometer sample as a heading reference, from how its magnitude and vertical
- * component compare with those learnt from earlier samples. The reference follows the
- * trusted samples, and is taken afresh from a field that has differed for recovery_time_s
- * (moved to a new place, or a permanent change near the sensor). */
+ * component compare with the magnetic model's, where the settings give one, or else with
+ * those learnt from earlier samples. The learnt reference follows the trusted samples, and
+ * without a model is taken afresh from a field that has differed for recovery_time_s (moved
+ * to a new place, or a permanent change near the sensor). */
 static dcm_real mag_trust(dcm_state *state, dcm_real norm_uT, dcm_real down_uT, dcm_real dt)
 {
     const dcm_settings *s = &state->settings;
@@ -1283,15 +1290,18 @@ static dcm_real mag_trust(dcm_state *state, dcm_real norm_uT, dcm_real down_uT, 
         state->mag_reference_down_uT = down_uT;
         return DCM_REAL(1);
     }
-    dcm_real tolerance = s->mag_field_tolerance_ratio * state->mag_reference_norm_uT;
-    dcm_real deviation = dcm_fabs(norm_uT - state->mag_reference_norm_uT);
-    dcm_real dip_deviation = dcm_fabs(down_uT - state->mag_reference_down_uT);
+    bool model = s->mag_field_uT > DCM_REAL(0);
+    dcm_real ref_norm = model ? s->mag_field_uT : state->mag_reference_norm_uT;
+    dcm_real ref_down = model ? state->mag_model_down_uT : state->mag_reference_down_uT;
+    dcm_real tolerance = (model ? s->mag_model_tolerance_ratio : s->mag_field_tolerance_ratio) * ref_norm;
+    dcm_real deviation = dcm_fabs(norm_uT - ref_norm);
+    dcm_real dip_deviation = dcm_fabs(down_uT - ref_down);
     deviation = dip_deviation > deviation ? dip_deviation : deviation;
     dcm_real trust = DCM_REAL(1);
     if (deviation > tolerance) {
         state->diag.mag_disturbed_count++;
         state->mag_disturbed_s += dt;
-        if (state->mag_disturbed_s <= s->recovery_time_s) {
+        if (model || state->mag_disturbed_s <= s->recovery_time_s) {
             return DCM_REAL(0);
         }
         state->mag_reference_norm_uT = norm_uT;

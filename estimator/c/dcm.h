@@ -100,6 +100,17 @@ typedef struct {
      * mag_field_tolerance_ratio of the magnitude is not trusted. */
     dcm_real mag_field_tolerance_ratio;        /* 0.05 (5%) */
     dcm_real mag_reference_time_s;       /* 30 */
+    /* The local field from a world magnetic model, as a flight controller has it for its
+     * position: magnitude (0: none, the reference is learnt from the readings as above) and
+     * inclination (dip, down positive). Given, a sample whose magnitude or vertical component
+     * is off the model's by more than mag_model_tolerance_ratio of its magnitude is disturbed
+     * however long that lasts (a model is never taken afresh), and the learnt reference serves
+     * only the whole-vector comparison under GPS. Wider than mag_field_tolerance_ratio: it
+     * must pass an uncalibrated compass's iron (a few uT from an installation) and catch a
+     * local field of tens of uT. */
+    dcm_real mag_field_uT;               /* 0 */
+    dcm_real mag_inclination_rad;        /* 0 */
+    dcm_real mag_model_tolerance_ratio;  /* 0.15 */
     /* Rest: the accelerometer within rest_accel_m_s2 of its low-passed value, sample after
      * sample, and the bias-corrected rate below rest_rate_rad_s, or the gyro within it of its
      * low-passed value while the magnetometer's field holds still in body axes: a still gyro
@@ -308,6 +319,7 @@ typedef struct {
     dcm_real cos_gravity_reject, cos_heading_reject;
     dcm_real mag_reference_norm_uT;   /* learnt field magnitude, 0 until the first sample */
     dcm_real mag_reference_down_uT;   /* learnt vertical component (NED down) */
+    dcm_real mag_model_down_uT;       /* the magnetic model's vertical component */
     dcm_real startup_elapsed_s;       /* time since the start-up phase began */
     dcm_real inv_startup_time;        /* 1 / startup_time_s, or 0 */
     dcm_real pending_correction_rad[3]; /* reference corrections (body axes) for the next step */

@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import dataclasses
+
+import numpy as np
 import pytest
 
+import sensors
 from bench import estimators
 from bench.cli import main
-from bench.estimators import EstimatorError, register, resolve
+from bench.estimators import EstimatorError, register, resolve, run_dcm
 from bench.scenario import shipped_scenarios_dir
 from contracts import Estimate, Scores
+from sensors.selftest import static_truth
 
 SMOKE = shipped_scenarios_dir() / "smoke-short.toml"
 
@@ -81,3 +86,16 @@ def test_a_missing_calibration_file_fails_before_flying(tmp_path, capsys):
     assert main(args) == 2
     assert f"{missing}: not a readable calibration file" in capsys.readouterr().err
     assert not (tmp_path / "c").exists()  # nothing flown
+
+
+def test_the_dcm_is_given_the_magnetic_model_of_a_simulation_not_of_a_recording():
+    """A simulation's field is the world magnetic model's, which a flight controller holds for
+    its position: the DCM gets its magnitude and inclination. A recording's field is its own
+    readings' at rest: none."""
+    meas = sensors.simulate(static_truth(5.0, 100.0), "consumer", 1)
+    field = np.asarray(meas.meta["earth_field_ned_uT"])
+    config = run_dcm(meas).meta["config"]
+    assert config["mag_field_uT"] == pytest.approx(np.linalg.norm(field))
+    assert config["mag_inclination_rad"] == pytest.approx(np.arctan2(field[2], np.hypot(field[0], field[1])))
+    recorded = dataclasses.replace(meas, meta={**meas.meta, "earth_field_from": "sensors at rest"})
+    assert run_dcm(recorded).meta["config"]["mag_field_uT"] == 0.0

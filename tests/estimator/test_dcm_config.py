@@ -41,6 +41,9 @@ def test_every_field_carries_its_unit():
         ("mag_soft_iron_matrix", (1.0,) * 9, "mag_soft_iron_matrix must have a positive determinant"),
         ("mag_iron_memory_s", -1.0, "mag_iron_memory_s must be >= 0, got -1.0"),
         ("mag_iron_min_turn_rad", 0.0, r"mag_iron_min_turn_rad must be within 0..pi \(exclusive\), got 0.0"),
+        ("mag_field_uT", -48.0, "mag_field_uT must be >= 0, got -48.0"),
+        ("mag_inclination_rad", 2.0, r"mag_inclination_rad must be within -pi/2..pi/2, got 2.0"),
+        ("mag_model_tolerance_ratio", 0.0, "mag_model_tolerance_ratio must be > 0, got 0.0"),
     ],
 )
 def test_invalid_values_are_refused_by_name(field, value, message):

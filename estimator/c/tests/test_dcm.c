@@ -209,6 +209,61 @@ static void test_gyro_offset_learnt_at_rest(double scale)
     CHECK(angle_between(R, truth) < bound_deg * DEG, "offset x%g: attitude error %.3g deg", scale, angle_between(R, truth) / DEG);
 }
 
+/* A local field at rest, (0, 15, -15) uT on the Earth's 49 (its magnitude 19 % off, the
+ * vertical component 30 %, beyond the model's 15 %; the heading 35 deg), for 60 s, longer
+ * than recovery_time_s: learnt from the readings, the reference is taken
+ * afresh after recovery_time_s and the heading follows the local field; given the magnetic
+ * model's field, the sample is disturbed however long it lasts and the exact gyro holds the
+ * heading. */
+static void test_long_local_field_against_the_magnetic_model(void)
+{
+    const double field_ned_uT[3] = {20.0, 2.0, 45.0};
+    const double local_ned_uT[3] = {0.0, 15.0, -15.0};
+    dcm_real truth[3][3], f[3], m_clean[3], m_local[3];
+    dcm_from_euler((dcm_real)(2 * DEG), (dcm_real)(-3 * DEG), (dcm_real)(60 * DEG), truth);
+    rest_accel(truth, f);
+    body_field(truth, field_ned_uT, m_clean);
+    const double disturbed_ned_uT[3] = {field_ned_uT[0] + local_ned_uT[0], field_ned_uT[1] + local_ned_uT[1],
+                                        field_ned_uT[2] + local_ned_uT[2]};
+    body_field(truth, disturbed_ned_uT, m_local);
+    /* the heading the local field points to: its horizontal direction's turn from the Earth's */
+    double swing_deg = (atan2(disturbed_ned_uT[1], disturbed_ned_uT[0]) - atan2(field_ned_uT[1], field_ned_uT[0])) / DEG;
+    for (int model = 0; model < 2; model++) {
+        dcm_settings s = dcm_settings_default();
+        s.mag_declination_rad = (dcm_real)atan2(field_ned_uT[1], field_ned_uT[0]);
+        if (model) {
+            s.mag_field_uT = (dcm_real)sqrt(field_ned_uT[0] * field_ned_uT[0] + field_ned_uT[1] * field_ned_uT[1] +
+                                            field_ned_uT[2] * field_ned_uT[2]);
+            s.mag_inclination_rad = (dcm_real)atan2(field_ned_uT[2], hypot(field_ned_uT[0], field_ned_uT[1]));
+        }
+        dcm_state st;
+        dcm_init(&st, &s);
+        const dcm_real gyro[3] = {0, 0, 0};
+        double worst_deg = 0.0;
+        for (int k = 0; k < 100 * 120; k++) { /* 100 Hz, 60 s clean, then 60 s in the local field */
+            double t = k / 100.0;
+            dcm_update_imu(&st, t, gyro, f);
+            dcm_update_mag(&st, t, t < 60.0 ? m_clean : m_local);
+            if (t >= 60.0) {
+                dcm_real R[3][3];
+                dcm_get_dcm(&st, &R[0][0]);
+                double e = angle_between(R, truth) / DEG;
+                worst_deg = e > worst_deg ? e : worst_deg;
+            }
+        }
+        dcm_diagnostics d = dcm_get_diagnostics(&st);
+        if (model) {
+            /* exact readings: the heading moves by rounding only */
+            CHECK(worst_deg < 1e-3 && d.recoveries == 0, "model: attitude error %.3g deg in the local field, %d recoveries",
+                  worst_deg, (int)d.recoveries);
+        } else {
+            /* followed once the reference is taken afresh: most of the swing by the end */
+            CHECK(worst_deg > 0.5 * swing_deg && d.recoveries >= 1, "learnt: attitude error %.3g deg of a %.3g deg swing, %d recoveries",
+                  worst_deg, swing_deg, (int)d.recoveries);
+        }
+    }
+}
+
 static void test_heading_converges_from_90_deg(void)
 {
     const double field_ned_uT[3] = {20.0, 0.0, 45.0};
@@ -735,6 +790,7 @@ int main(void)
     test_gyro_offset_learnt_at_rest(8.0);
     test_gyro_offset_learnt_at_rest(17.0);
     test_heading_converges_from_90_deg();
+    test_long_local_field_against_the_magnetic_model();
     test_non_finite_inputs_rejected();
     test_time_faults_and_broken_dcm_recover();
     test_euler_and_quaternion_round_trip();
