@@ -1285,7 +1285,8 @@ static dcm_real mag_trust(dcm_state *state, dcm_real norm_uT, dcm_real down_uT, 
     const dcm_settings *s = &state->settings;
     if (!(state->mag_reference_norm_uT > DCM_REAL(0)) || state->diag.in_startup) {
         /* First sample, or start-up (when the tilt the vertical component rests on is itself
-         * being found): the reference is simply the latest field. */
+         * being found): the learnt reference is simply the latest field, which is trusted,
+         * with a model or without. */
         state->mag_reference_norm_uT = norm_uT;
         state->mag_reference_down_uT = down_uT;
         return DCM_REAL(1);

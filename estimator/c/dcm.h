@@ -115,9 +115,9 @@ typedef struct {
      * sample, and the bias-corrected rate below rest_rate_rad_s, or the gyro within it of its
      * low-passed value while the magnetometer's field holds still in body axes: a still gyro
      * reads its offset, which may be large (offsets up to a consumer part's 20 deg/s per
-     * axis are learnt without a boot calibration). When motion begins after rest_time_s at rest in start-up,
-     * start-up ends: tilt and offset were found at rest, and
-     * raised gains (which never reject) would follow a take-off run's false tilt. Start-up
+     * axis are learnt without a boot calibration). When motion begins after rest_time_s at
+     * rest in start-up, start-up ends: tilt and offset were found at rest, and raised gains
+     * (which never reject) would follow a take-off run's false tilt. Start-up
      * raises the integral gains only at rest (the rest test held for motion_filter_time_s)
      * with a quiet accelerometer (its noise, below, under rest_accel_m_s2): in motion, a
      * flight started in the air above all, the references carry accelerations and tilt
@@ -153,7 +153,8 @@ typedef struct {
     /* Tilt from GPS velocity: active above gps_tilt_speed_m_s (full weight at twice it), over
      * fix intervals up to gps_max_interval_s (above a 1 Hz receiver's interval and its
      * jitter); the plain gravity reference's trust is then multiplied by
-     * gps_gravity_trust_ratio. Gains: gravity_kp_per_s, gravity_ki_per_s2. */
+     * gps_gravity_trust_ratio, except for start-up's integrator, which learns the offset from
+     * gravity as far as its error agrees with GPS's. Gains: gravity_kp_per_s, gravity_ki_per_s2. */
     dcm_real gps_tilt_speed_m_s;         /* 3 */
     dcm_real gps_max_interval_s;         /* 1.5 */
     dcm_real gps_gravity_trust_ratio;    /* 0.05 */
