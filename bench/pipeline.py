@@ -7,6 +7,7 @@ when what produced them is unchanged.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import time
 from pathlib import Path
@@ -22,7 +23,7 @@ from reports.rerun_recording import write_recording
 from . import autopilot, jsbsim_backend, mujoco_backend
 from .cache import Cache, key_of, source_digest
 from .estimators import resolve
-from .replay_backend import fly_replay
+from .replay_backend import ReplayError, fly_replay, resolve_data_path
 from .scenario import Scenario, ScenarioError, load_scenario
 from .score import AttitudeErrors, errors_of, score
 
@@ -105,6 +106,37 @@ def get_measurements(scenario: Scenario, truth: Truth, truth_key_: str, cache: C
     return meas
 
 
+@functools.lru_cache(maxsize=1)
+def code_digest() -> str:
+    """What every run's result depends on besides its scenario: the code of the bench, its
+    contracts, reports, sensors and estimators (Python, and the estimator's compiled core),
+    and the simulators' versions."""
+    import bench
+    import contracts
+    import estimator
+    import mujoco
+    import reports
+    from estimator import _dcm32, _dcm64
+
+    compiled = hashlib.sha256(b"".join(Path(m.__file__).read_bytes() for m in (_dcm64, _dcm32))).hexdigest()
+    return key_of(source_digest(bench, contracts, estimator, reports, sensors), compiled, jsbsim.__version__, mujoco.__version__)
+
+
+def run_key(scenario: Scenario, estimator_label: str, scenario_path: str | Path) -> str:
+    """What a run's scores depend on: the whole scenario (seed and sensor variant applied),
+    the estimator and its configuration, the code, and a recording's file where it replays
+    one (its size and time, not its bytes: a log can be large). A finished run whose key
+    differs is stale."""
+    stamp = None
+    if scenario.vehicle.backend == "replay":
+        try:
+            log = resolve_data_path(scenario.replay.path, scenario_path)
+            stamp = [log.stat().st_size, log.stat().st_mtime_ns]
+        except ReplayError:
+            stamp = "missing"  # the run itself says why
+    return key_of(_paths_beside(scenario, Path(scenario_path)).model_dump(mode="json"), estimator_label, code_digest(), stamp)
+
+
 def with_sensor_phases(truth: Truth, scenario: Scenario) -> Truth:
     """Truth with the scenario's sensor fault windows (GPS outages, magnetic disturbances)
     among its phases, to be scored apart: the cached flight knows only its manoeuvres."""
@@ -154,7 +186,8 @@ def run_scenario(
         t = time.perf_counter()
         errors = errors_of(truth, est)
         scores = score(truth, meas, est, errors)
-        scores.meta.update(scenario=scenario.meta.name, seed=scenario.meta.seed, estimator=label)
+        scores.meta.update(scenario=scenario.meta.name, seed=scenario.meta.seed, estimator=label,
+                           run_key=run_key(scenario, label, path))
         timings[f"score {label}"] = time.perf_counter() - t
         out_dir = None
         if out_root is not None:

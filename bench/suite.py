@@ -6,7 +6,9 @@ variant, seed) that uses it runs all its estimators on that Truth. Flights are q
 longest first, and runs join the queue as their flight lands, so no worker idles while the
 last flights fly. Each run writes its recording and then its ``scores.json`` atomically, so a
 ``scores.json`` on disk means a finished run: re-running the same suite skips those, and an
-interrupt leaves nothing half-written.
+interrupt leaves nothing half-written. A run is the same when its key is
+(``bench.pipeline.run_key``: the scenario, the estimator and the code); one whose scenario,
+configuration or code has changed since is run again.
 """
 
 from __future__ import annotations
@@ -19,7 +21,9 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
 from .cache import Cache
-from .pipeline import get_truth, run_dir, run_scenario, truth_key, with_seed
+from contracts import ContractError, Scores
+
+from .pipeline import get_truth, run_dir, run_key, run_scenario, truth_key, with_seed
 from .scenario import load_scenario
 from .sensor_variants import Point, variant, variant_name
 
@@ -52,12 +56,21 @@ def plan(paths: Iterable[Path], seeds: int, estimators: tuple[str, ...], out_roo
         for point in points:
             name = variant_name(scenario.meta.name, point)
             for seed in range(start, start + seeds):
-                todo = tuple(e for e in estimators if not (run_dir(out_root, name, e, seed) / "scores.json").exists())
+                seeded = with_seed(variant(scenario, point) if point else scenario, seed)
+                todo = tuple(e for e in estimators if not _finished(run_dir(out_root, name, e, seed), run_key(seeded, e, path)))
                 if todo:
                     tasks.append(Task(str(path), seed, todo, record, point))
                 else:
                     done += 1
     return tasks, done
+
+
+def _finished(out_dir: Path, key: str) -> bool:
+    """Whether out_dir holds the scores of a run with this key (not a stale or unreadable one)."""
+    try:
+        return Scores.load(out_dir / "scores.json").meta.get("run_key") == key
+    except (OSError, ContractError):
+        return False
 
 
 def fly_once(scenario_path: str, seed: int, cache_dir: str) -> str:

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import pytest
 
+import bench.suite
 from bench.baseline import collect_results
 from bench.cli import main
 from bench.scenario import shipped_scenarios_dir
 from bench.suite import plan, run_suite
+from contracts import Scores
 
 SMOKE = shipped_scenarios_dir() / "smoke-short.toml"
 
@@ -30,6 +32,26 @@ def test_suite_resumes_and_redoes_only_unfinished_runs(tmp_path, capsys):
     assert main(args) == 0
     assert "1 runs to do, 1 finished before" in capsys.readouterr().err
     assert _values(out) == first, "the same seed gives the same scores"
+
+
+def test_a_run_whose_scenario_or_code_changed_is_run_again(tmp_path, monkeypatch):
+    """Results on disk from another version of the scenario (or of the code) are stale: the
+    suite runs them again instead of reporting them as this version's."""
+    scenario = tmp_path / "smoke-short.toml"
+    scenario.write_text(SMOKE.read_text())
+    out, cache = tmp_path / "out", tmp_path / "cache"
+    args = ["suite", str(scenario), "--seeds", "1", "--estimator", "dcm", "--out", str(out), "--cache-dir", str(cache),
+            "--workers", "1", "--no-recordings"]
+    assert main(args) == 0
+    assert plan([scenario], 1, ("dcm",), out)[1] == 1, "unchanged: finished"
+    scenario.write_text(SMOKE.read_text() + "\n[sensors]\ngps_outages = [[10.0, 16.0]]\n")
+    tasks, done = plan([scenario], 1, ("dcm",), out)
+    assert done == 0 and [t.estimators for t in tasks] == [("dcm",)], "the scenario changed: stale"
+    assert main(args) == 0
+    scores = Scores.load(out / "smoke-short" / "dcm" / "seed-3" / "scores.json")
+    assert "phases.gps-outage.pos_horizontal_error_end_m" in scores.values, "scored by the new scenario"
+    monkeypatch.setattr(bench.suite, "run_key", lambda *a: "another version of the code")
+    assert plan([scenario], 1, ("dcm",), out)[1] == 0, "the code changed: stale"
 
 
 def test_dask_cluster_gives_identical_results(tmp_path):
