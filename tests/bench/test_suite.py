@@ -7,7 +7,8 @@ import pytest
 import bench.suite
 from bench.baseline import collect_results
 from bench.cli import main
-from bench.scenario import shipped_scenarios_dir
+from bench.pipeline import run_key
+from bench.scenario import load_scenario, shipped_scenarios_dir
 from bench.suite import plan, run_suite
 from contracts import Scores
 
@@ -52,6 +53,17 @@ def test_a_run_whose_scenario_or_code_changed_is_run_again(tmp_path, monkeypatch
     assert "phases.gps-outage.pos_horizontal_error_end_m" in scores.values, "scored by the new scenario"
     monkeypatch.setattr(bench.suite, "run_key", lambda *a: "another version of the code")
     assert plan([scenario], 1, ("dcm",), out)[1] == 0, "the code changed: stale"
+
+
+def test_a_calibration_file_is_keyed_by_its_content(tmp_path):
+    scenario = load_scenario(SMOKE)[0]
+    calibration = tmp_path / "mag.json"
+    label = f"dcm:mag_calibration={calibration}"
+    calibration.write_text('{"fit": 1}')
+    first = run_key(scenario, label, SMOKE)
+    assert run_key(scenario, label, SMOKE) == first
+    calibration.write_text('{"fit": 2}')
+    assert run_key(scenario, label, SMOKE) != first
 
 
 def test_dask_cluster_gives_identical_results(tmp_path):
