@@ -12,8 +12,12 @@ A name may carry DCM configuration overrides: ``dcm:gravity_kp_per_s=0.02,headin
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import inspect
 from collections.abc import Callable
+from importlib import metadata
 from importlib.metadata import entry_points
+from pathlib import Path
 
 import numpy as np
 
@@ -163,6 +167,31 @@ _DESCRIPTIONS = {
     "fusion": "x-io Fusion AHRS, its examples' settings",
 }
 _REGISTERED: dict[str, EstimatorFn] = {}
+
+
+# the package each reference filter wraps, whose version its results depend on
+_WRAPPED_PACKAGES = {"vqf": "vqf", "fusion": "imufusion"}
+
+
+def code_key(label: str) -> list[str]:
+    """What an estimator's results depend on beyond the bench's own code: the version of the
+    package a reference filter wraps, or the source file of a user's estimator (registered,
+    or from an entry point)."""
+    base = label.partition(":")[0]
+    if base in _BUILTIN:
+        package = _WRAPPED_PACKAGES.get(base)
+        try:
+            return [f"{package} {metadata.version(package)}"] if package else []
+        except metadata.PackageNotFoundError:
+            return [f"{package} absent"]
+    fn = _REGISTERED.get(base)
+    if fn is None:
+        loader = _from_entry_points().get(base)
+        fn = loader() if loader is not None else None
+    try:
+        return [hashlib.sha256(Path(inspect.getfile(fn)).read_bytes()).hexdigest()]
+    except (TypeError, OSError):  # built in C, or defined where no file holds it
+        return [getattr(fn, "__qualname__", repr(fn))]
 
 
 def register(name: str, fn: EstimatorFn, description: str = "") -> None:

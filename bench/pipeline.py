@@ -22,7 +22,7 @@ from reports.rerun_recording import write_recording
 
 from . import autopilot, jsbsim_backend, mujoco_backend
 from .cache import Cache, key_of, source_digest
-from .estimators import MAG_CALIBRATION, resolve
+from .estimators import MAG_CALIBRATION, code_key, resolve
 from .replay_backend import ReplayError, fly_replay, resolve_data_path
 from .scenario import Scenario, ScenarioError, load_scenario
 from .score import AttitudeErrors, errors_of, score
@@ -124,7 +124,8 @@ def code_digest() -> str:
 
 def run_key(scenario: Scenario, estimator_label: str, scenario_path: str | Path) -> str:
     """What a run's scores depend on: the whole scenario (seed and sensor variant applied),
-    the estimator and its configuration (a calibration file it names by its content), the
+    the estimator and its configuration (a calibration file it names by its content, a
+    user's estimator by its source file, a reference filter by its package's version), the
     code, and a recording's file where it replays one (its size and time, not its bytes: a
     log can be large). A finished run whose key differs is stale."""
     calibrations = []
@@ -140,7 +141,7 @@ def run_key(scenario: Scenario, estimator_label: str, scenario_path: str | Path)
         except ReplayError:
             stamp = "missing"  # the run itself says why
     return key_of(_paths_beside(scenario, Path(scenario_path)).model_dump(mode="json"), estimator_label, calibrations,
-                  code_digest(), stamp)
+                  code_key(estimator_label), code_digest(), stamp)
 
 
 def with_sensor_phases(truth: Truth, scenario: Scenario) -> Truth:

@@ -99,3 +99,22 @@ def test_the_dcm_is_given_the_magnetic_model_of_a_simulation_not_of_a_recording(
     assert config["mag_inclination_rad"] == pytest.approx(np.arctan2(field[2], np.hypot(field[0], field[1])))
     recorded = dataclasses.replace(meas, meta={**meas.meta, "earth_field_from": "sensors at rest"})
     assert run_dcm(recorded).meta["config"]["mag_field_uT"] == 0.0
+
+
+def test_code_key_follows_a_users_estimator_source_and_a_reference_filters_version(tmp_path, monkeypatch):
+    """A run of a user's estimator is stale once its source file changes; a reference
+    filter's once its package's version does."""
+    import importlib
+
+    source = tmp_path / "my_filter.py"
+    source.write_text("def estimate(meas):\n    return None\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    register("my-filter", importlib.import_module("my_filter").estimate)
+    try:
+        first = estimators.code_key("my-filter")
+        source.write_text("def estimate(meas):\n    return None  # changed\n")
+        assert estimators.code_key("my-filter") != first
+    finally:
+        estimators._REGISTERED.pop("my-filter", None)
+    assert estimators.code_key("vqf")[0].startswith("vqf ")
+    assert estimators.code_key("dcm") == [], "the DCM is the bench's own code"
