@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import importlib
 
 import numpy as np
 import pytest
@@ -104,8 +105,6 @@ def test_the_dcm_is_given_the_magnetic_model_of_a_simulation_not_of_a_recording(
 def test_code_key_follows_a_users_estimator_source_and_a_reference_filters_version(tmp_path, monkeypatch):
     """A run of a user's estimator is stale once its source file changes; a reference
     filter's once its package's version does."""
-    import importlib
-
     source = tmp_path / "my_filter.py"
     source.write_text("def estimate(meas):\n    return None\n")
     monkeypatch.syspath_prepend(str(tmp_path))

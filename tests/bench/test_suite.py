@@ -56,6 +56,7 @@ def test_a_run_whose_scenario_or_code_changed_is_run_again(tmp_path, monkeypatch
 
 
 def test_a_calibration_file_is_keyed_by_its_content(tmp_path):
+    """A changed calibration file under the same name makes its runs stale."""
     scenario = load_scenario(SMOKE)[0]
     calibration = tmp_path / "mag.json"
     label = f"dcm:mag_calibration={calibration}"
