@@ -37,6 +37,10 @@ class DcmConfig:
     gyro_reject_rad_s: float = 100.0
     accel_reject_m_s2: float = 2000.0
     mag_reject_uT: float = 10000.0
+    # Nor do GPS fixes and barometer samples beyond these (a first fix is taken outright).
+    gps_pos_reject_m: float = 1e8
+    gps_vel_reject_m_s: float = 1e4
+    baro_reject_pa: float = 2e5
     # Start-up (after init, a rebuild or a gap): kp x factor, ki x factor^2, relaxing to the
     # steady gains over startup_time_s; no reference is rejected meanwhile.
     startup_time_s: float = 10.0
@@ -195,6 +199,9 @@ class DcmConfig:
             "gyro_reject_rad_s",
             "accel_reject_m_s2",
             "mag_reject_uT",
+            "gps_pos_reject_m",
+            "gps_vel_reject_m_s",
+            "baro_reject_pa",
             "spin_gain_ref_rad_s",
             "gravity_reject_angle_rad",
             "heading_reject_angle_rad",

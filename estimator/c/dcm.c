@@ -26,6 +26,9 @@ dcm_settings dcm_settings_default(void)
     s.gyro_reject_rad_s = DCM_REAL(100);
     s.accel_reject_m_s2 = DCM_REAL(2000);
     s.mag_reject_uT = DCM_REAL(10000);
+    s.gps_pos_reject_m = DCM_REAL(1e8);
+    s.gps_vel_reject_m_s = DCM_REAL(1e4);
+    s.baro_reject_pa = DCM_REAL(2e5);
     s.startup_time_s = DCM_REAL(10);
     s.startup_gain_ratio = DCM_REAL(10);
     s.spin_gain_ref_rad_s = DCM_REAL(3.5);
@@ -105,6 +108,7 @@ bool dcm_settings_valid(const dcm_settings *s)
         s->gps_mag_vector_ratio,   s->mag_iron_memory_s,         s->gravity_filter_time_s,
         s->mag_iron_min_turn_rad,  s->gps_course_speed_m_s,      s->gps_course_time_s,
         s->mag_field_uT,           s->mag_inclination_rad,       s->mag_model_tolerance_ratio,
+        s->gps_pos_reject_m,       s->gps_vel_reject_m_s,        s->baro_reject_pa,
     };
     if (!dcm_all_finite(fields, (int)(sizeof fields / sizeof fields[0])) || !dcm_all_finite(s->mag_hard_iron_uT, 3) ||
         !dcm_all_finite(&s->mag_soft_iron_matrix[0][0], 9)) {
@@ -141,7 +145,8 @@ bool dcm_settings_valid(const dcm_settings *s)
            s->gps_mag_vector_ratio <= 1 && s->mag_iron_memory_s >= 0 && s->mag_iron_min_turn_rad > 0 &&
            s->mag_iron_min_turn_rad < DCM_REAL(3.14159265358979) &&
            s->gravity_filter_time_s >= 0 && s->mag_field_uT >= 0 &&
-           dcm_fabs(s->mag_inclination_rad) <= DCM_REAL(1.5707963267948966) && s->mag_model_tolerance_ratio > 0;
+           dcm_fabs(s->mag_inclination_rad) <= DCM_REAL(1.5707963267948966) && s->mag_model_tolerance_ratio > 0 &&
+           s->gps_pos_reject_m > 0 && s->gps_vel_reject_m_s > 0 && s->baro_reject_pa > 0;
 }
 
 /* A sensor's mean, low-passed: moves mean by k towards x and returns |x - mean|^2, the
@@ -561,18 +566,27 @@ static void shift_navigation(dcm_state *state, const dcm_real dv[3], const dcm_r
 
 /* A reset to a fix measured at t_meas: velocity and position at t_meas become the fix's, and
  * the position since then follows the new velocity (not the one before the reset). */
+/* How long a fix's velocity may carry its position forward to a later time: elapsed_s, up to
+ * a fix interval and the delay. Past that the times say nothing of the motion between (a
+ * timestamp gone wild, 1e300 s, would carry it to infinity). */
+static dcm_real extrapolation_s(const dcm_state *state, double elapsed_s)
+{
+    double limit = (double)(state->settings.gps_max_interval_s + state->settings.gps_delay_s);
+    return (dcm_real)(elapsed_s > limit ? limit : elapsed_s > 0.0 ? elapsed_s : 0.0);
+}
+
 static void reset_navigation(dcm_state *state, double t_meas, const dcm_real dv[3], const dcm_real dp[3])
 {
     shift_navigation(state, dv, dp);
-    double since = state->last_imu_t_s - t_meas;
+    dcm_real since = extrapolation_s(state, state->last_imu_t_s - t_meas);
     for (int i = 0; i < 3; i++) {
-        state->pos_ned_m[i] += since > 0.0 ? dv[i] * (dcm_real)since : DCM_REAL(0);
+        state->pos_ned_m[i] += dv[i] * since;
     }
     for (int k = 0; k < state->history_count; k++) {
         dcm_history_entry *e = &state->history[(state->history_head - k + DCM_HISTORY_SIZE) % DCM_HISTORY_SIZE];
-        double after = e->t_s - t_meas;
+        dcm_real after = extrapolation_s(state, e->t_s - t_meas);
         for (int i = 0; i < 3; i++) {
-            e->pos_ned_m[i] += after > 0.0 ? dv[i] * (dcm_real)after : DCM_REAL(0);
+            e->pos_ned_m[i] += dv[i] * after;
         }
     }
 }
@@ -811,7 +825,8 @@ void dcm_update_gps(dcm_state *state, double t_avail_s, const dcm_real pos_ned_m
 {
     const dcm_settings *s = &state->settings;
     dcm_diagnostics *d = &state->diag;
-    if (!isfinite(t_avail_s) || !dcm_all_finite(pos_ned_m, 3) || !dcm_all_finite(vel_ned_m_s, 3) ||
+    /* within() is false for NaN and infinities too. */
+    if (!isfinite(t_avail_s) || !within(pos_ned_m, s->gps_pos_reject_m) || !within(vel_ned_m_s, s->gps_vel_reject_m_s) ||
         !state->have_imu_time) {
         d->rejected_gps_samples++;
         return;
@@ -838,8 +853,7 @@ void dcm_update_gps(dcm_state *state, double t_avail_s, const dcm_real pos_ned_m
             /* The clock went back: the fix restarts position and velocity, as a re-acquisition
              * does (waiting for the old time to come again would leave GPS unused as long).
              * Against the current state: the history holds the old clock's times. */
-            dcm_real since = (dcm_real)(state->last_imu_t_s - t_meas);
-            since = since > DCM_REAL(0) ? since : DCM_REAL(0);
+            dcm_real since = extrapolation_s(state, state->last_imu_t_s - t_meas);
             for (int i = 0; i < 3; i++) {
                 dv[i] = vel_ned_m_s[i] - state->vel_ned_m_s[i];
                 dp[i] = pos_ned_m[i] + vel_ned_m_s[i] * since - state->pos_ned_m[i];
@@ -958,7 +972,7 @@ void dcm_update_baro(dcm_state *state, double t_s, dcm_real pressure_pa)
 {
     const dcm_settings *s = &state->settings;
     dcm_diagnostics *d = &state->diag;
-    if (!isfinite(t_s) || !isfinite(pressure_pa) || !(pressure_pa > DCM_REAL(0)) || !state->have_imu_time) {
+    if (!isfinite(t_s) || !(pressure_pa > DCM_REAL(0)) || !(pressure_pa <= s->baro_reject_pa) || !state->have_imu_time) {
         d->rejected_baro_samples++;
         return;
     }

@@ -49,6 +49,11 @@ typedef struct {
     dcm_real gyro_reject_rad_s;      /* 100 (5730 deg/s) */
     dcm_real accel_reject_m_s2;      /* 2000 (about 200 g) */
     dcm_real mag_reject_uT;          /* 10000 (10 mT) */
+    /* Nor do GPS fixes and barometer samples beyond these (a first fix is taken outright:
+     * 1e308 m/s would overflow the navigation state). */
+    dcm_real gps_pos_reject_m;       /* 1e8 (beyond the Earth's size) */
+    dcm_real gps_vel_reject_m_s;     /* 1e4 */
+    dcm_real baro_reject_pa;         /* 2e5 (twice the sea-level pressure) */
     /* Start-up: after init, a rebuild or a gap, both loops run startup_gain_ratio times
      * faster (kp times the factor, ki times its square, so the damping is unchanged), relaxing
      * linearly to the steady gains over startup_time_s; references are never rejected then. */

@@ -51,6 +51,7 @@ static const field SETTINGS_FIELDS[] = {
     SETTING(gps_mag_vector_ratio), SETTING(mag_iron_memory_s), SETTING(gravity_filter_time_s),
     SETTING(mag_iron_min_turn_rad), SETTING(gps_course_speed_m_s), SETTING(gps_course_time_s),
     SETTING(mag_field_uT), SETTING(mag_inclination_rad), SETTING(mag_model_tolerance_ratio),
+    SETTING(gps_pos_reject_m), SETTING(gps_vel_reject_m_s), SETTING(baro_reject_pa),
 };
 #define N_SETTINGS (sizeof SETTINGS_FIELDS / sizeof SETTINGS_FIELDS[0])
 

@@ -21,9 +21,9 @@ def test_defaults_mirror_the_c_library():
 
 
 def test_every_field_carries_its_unit():
-    # "_ratio" marks the dimensionless ones (gain multipliers, a fraction of the field),
+    # "_ratio" marks the dimensionless ones (gain multipliers, a fraction of the field), "_pa" pascal,
     # "_matrix" a dimensionless matrix (the soft-iron correction)
-    units = ("_per_s", "_per_s2", "_m_s2", "_rad", "_rad_s", "_s", "_uT", "_ratio", "_m", "_m_s", "_matrix")
+    units = ("_per_s", "_per_s2", "_m_s2", "_rad", "_rad_s", "_s", "_uT", "_ratio", "_m", "_m_s", "_pa", "_matrix")
     for f in dataclasses.fields(estimator.DcmConfig):
         assert f.name.endswith(units), f.name
 

@@ -238,15 +238,21 @@ def test_gps_and_baro_inputs_validated_and_non_finite_rejected():
     with pytest.raises(ValueError):
         estimator.replay(t, gyro, f, baro_t_s=t[:10])
     gps_p[3] = np.nan
+    # finite but from no receiver or sensor: beyond gps_pos_reject_m, gps_vel_reject_m_s and
+    # baro_reject_pa, including the first fix, which would otherwise be taken outright
+    gps_v[0, 0], gps_p[6, 1] = 1e308, 2e8
     baro_t = t[::4]
     baro_p = np.full(len(baro_t), 101325.0)
-    baro_p[2] = np.nan
+    baro_p[2], baro_p[5] = np.nan, 1e30
     for precision in estimator.PRECISIONS:
         est = estimator.replay(t, gyro, f, gps_t_s=gps_t, gps_pos_ned_m=gps_p, gps_vel_ned_m_s=gps_v, baro_t_s=baro_t,
                                baro_pressure_pa=baro_p, config=_config(), precision=precision)
         d = est.meta["diagnostics"]
-        assert d["rejected_gps_samples"] == 1 and d["rejected_baro_samples"] == 1
+        assert d["rejected_gps_samples"] == 3 and d["rejected_baro_samples"] == 2
         assert np.all(np.isfinite(est.pos_ned_m))
+        # exact readings and the good fixes: the position ends on the truth (to rounding in
+        # double, 1e-12 m; single precision's float state at 1 km is good to about 0.1 mm)
+        assert np.abs(est.pos_ned_m[-1] - pos[-1]).max() < 1e-3
 
 
 def _isa_pressure_pa(alt_m):

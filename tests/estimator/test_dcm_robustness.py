@@ -75,6 +75,39 @@ def test_fuzz_a_hundred_thousand_adversarial_samples(precision):
     assert total >= 100_000
 
 
+def _adversarial_aiding(rng: np.random.Generator, t: np.ndarray) -> dict[str, np.ndarray]:
+    """GPS (every 20th IMU time) and barometer (every 5th) streams over an adversarial IMU
+    clock, each with every kind of corruption sprinkled over it."""
+    gps_t, baro_t = t[::20].copy(), t[::5].copy()
+    pos, vel = rng.normal(0, 100, (len(gps_t), 3)), rng.normal(0, 30, (len(gps_t), 3))
+    pressure = 101325.0 + rng.normal(0, 500, len(baro_t))
+    for arr in (pos, vel, pressure):
+        k = max(len(arr) // 10, 1)
+        arr[rng.integers(0, len(arr), k)] = rng.choice(SPECIAL, (k, *arr.shape[1:]))
+    # the first fix and sample absurd but finite: a first fix is taken outright
+    vel[0], pos[0], pressure[0] = 1e308, -1e308, 1e30
+    return dict(gps_t_s=gps_t, gps_pos_ned_m=pos, gps_vel_ned_m_s=vel, baro_t_s=baro_t, baro_pressure_pa=pressure)
+
+
+@pytest.mark.parametrize("model", [False, True], ids=["learnt field", "magnetic model"])
+def test_fuzz_with_gps_and_baro_keeps_navigation_finite(precision, model):
+    """The adversarial IMU and magnetometer streams with GPS and barometer streams corrupted
+    alike: position, velocity and the accelerometer offset stay finite as well. A first fix
+    of 1e308 m/s, or one carried forward to an IMU timestamp of 1e300 s, overflowed them."""
+    config = estimator.DcmConfig(mag_field_uT=48.4, mag_inclination_rad=1.1) if model else None
+    total = 0
+    for seed, n in ((0, 80_000), (1, 80_000), (2, 1000)):  # 0 and 1 overflowed without the reject limits
+        rng = np.random.default_rng(seed)
+        t, gyro, accel, mag_t, mag = _adversarial_stream(rng, n)
+        est = estimator.replay(t, gyro, accel, mag_t_s=mag_t, mag_uT=mag, **_adversarial_aiding(rng, t),
+                               config=config, precision=precision)
+        _assert_finite(est)
+        for name in ("pos_ned_m", "vel_ned_m_s", "accel_offset_m_s2"):
+            assert np.isfinite(getattr(est, name)).all(), name
+        total += n
+    assert total >= 100_000
+
+
 def test_fuzz_garbage_only(precision):
     """Not a single sensible sample: the output stays finite (identity or last good state)."""
     rng = np.random.default_rng(7)
