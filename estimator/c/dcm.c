@@ -564,8 +564,6 @@ static void shift_navigation(dcm_state *state, const dcm_real dv[3], const dcm_r
     }
 }
 
-/* A reset to a fix measured at t_meas: velocity and position at t_meas become the fix's, and
- * the position since then follows the new velocity (not the one before the reset). */
 /* How long a fix's velocity may carry its position forward to a later time: elapsed_s, up to
  * a fix interval and the delay. Past that the times say nothing of the motion between (a
  * timestamp gone wild, 1e300 s, would carry it to infinity). */
@@ -575,6 +573,8 @@ static dcm_real extrapolation_s(const dcm_state *state, double elapsed_s)
     return (dcm_real)(elapsed_s > limit ? limit : elapsed_s > 0.0 ? elapsed_s : 0.0);
 }
 
+/* A reset to a fix measured at t_meas: velocity and position at t_meas become the fix's, and
+ * the position since then follows the new velocity (not the one before the reset). */
 static void reset_navigation(dcm_state *state, double t_meas, const dcm_real dv[3], const dcm_real dp[3])
 {
     shift_navigation(state, dv, dp);
