@@ -1266,9 +1266,9 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
              * with half again for margin. A turn-on offset above about 16 deg/s leaves more
              * than the rejection angle, and held there it would never be learnt. */
             bool finding_offset = d->in_startup && quiet && !d->gravity_recovering;
-            dcm_real offset_error_max = DCM_REAL(1.5) * s->gyro_bias_limit_rad_s / (s->gravity_kp_per_s * startup_now + TINY);
             if (integrate && (cos_error >= state->cos_gravity_reject ||
-                              (finding_offset && sin_error < offset_error_max && cos_error > DCM_REAL(0)))) {
+                              (finding_offset && cos_error > DCM_REAL(0) &&
+                               sin_error * s->gravity_kp_per_s * startup_now < DCM_REAL(1.5) * s->gyro_bias_limit_rad_s))) {
                 /* Beyond integral_error_limit_rad (out of start-up and fast spin) the
                  * integrator holds: an offset being followed leaves offset / kp, a sudden
                  * sustained acceleration (a take-off run) a larger error. */
