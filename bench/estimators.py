@@ -174,10 +174,18 @@ _WRAPPED_PACKAGES = {"vqf": "vqf", "fusion": "imufusion"}
 
 
 def code_key(label: str) -> list[str]:
-    """What an estimator's results depend on beyond the bench's own code: the version of the
-    package a reference filter wraps, or the source file of a user's estimator (registered,
-    or from an entry point)."""
-    base = label.partition(":")[0]
+    """What an estimator's results depend on beyond the bench's own code and its label: the
+    content of a calibration file an override names, and the version of the package a
+    reference filter wraps, or the source file of a user's estimator (registered, or from an
+    entry point)."""
+    base, _, overrides = label.partition(":")
+    calibrations = [hashlib.sha256(Path(value.strip()).read_bytes()).hexdigest()
+                    for _, key, sep, value in _override_items(overrides)
+                    if sep and key == MAG_CALIBRATION and Path(value.strip()).is_file()]
+    return calibrations + _code_of(base)
+
+
+def _code_of(base: str) -> list[str]:
     if base in _BUILTIN:
         package = _WRAPPED_PACKAGES.get(base)
         try:
@@ -217,12 +225,19 @@ def description(name: str) -> str:
     return _DESCRIPTIONS.get(name, "registered through an entry point")
 
 
+def _override_items(text: str) -> list[tuple[str, str, str, str]]:
+    """``key=value,...`` -> [(item as written, key stripped, "=" or "", value)]."""
+    items = []
+    for item in text.split(","):
+        key, sep, value = item.partition("=")
+        items.append((item, key.strip(), sep, value))
+    return items
+
+
 def _parse_overrides(base: str, text: str) -> dict[str, float | MagCalibration]:
     fields = {f.name for f in dataclasses.fields(estimator.DcmConfig)}
     out = {}
-    for item in text.split(","):
-        key, sep, value = item.partition("=")
-        key = key.strip()
+    for item, key, sep, value in _override_items(text):
         if sep and key == MAG_CALIBRATION:
             try:
                 out[key] = MagCalibration.load(value.strip())

@@ -22,7 +22,7 @@ from reports.rerun_recording import write_recording
 
 from . import autopilot, jsbsim_backend, mujoco_backend
 from .cache import Cache, key_of, source_digest
-from .estimators import MAG_CALIBRATION, code_key, resolve
+from .estimators import code_key, resolve
 from .replay_backend import ReplayError, fly_replay, resolve_data_path
 from .scenario import Scenario, ScenarioError, load_scenario
 from .score import AttitudeErrors, errors_of, score
@@ -128,11 +128,6 @@ def run_key(scenario: Scenario, estimator_label: str, scenario_path: str | Path)
     user's estimator by its source file, a reference filter by its package's version), the
     code, and a recording's file where it replays one (its size and time, not its bytes: a
     log can be large). A finished run whose key differs is stale."""
-    calibrations = []
-    for item in estimator_label.partition(":")[2].split(","):
-        key, _, value = item.partition("=")
-        if key.strip() == MAG_CALIBRATION and Path(value.strip()).is_file():
-            calibrations.append(hashlib.sha256(Path(value.strip()).read_bytes()).hexdigest())
     stamp = None
     if scenario.vehicle.backend == "replay":
         try:
@@ -140,7 +135,7 @@ def run_key(scenario: Scenario, estimator_label: str, scenario_path: str | Path)
             stamp = [log.stat().st_size, log.stat().st_mtime_ns]
         except ReplayError:
             stamp = "missing"  # the run itself says why
-    return key_of(_paths_beside(scenario, Path(scenario_path)).model_dump(mode="json"), estimator_label, calibrations,
+    return key_of(_paths_beside(scenario, Path(scenario_path)).model_dump(mode="json"), estimator_label,
                   code_key(estimator_label), code_digest(), stamp)
 
 
