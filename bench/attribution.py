@@ -9,11 +9,11 @@ source's row is its score minus the all-off score, averaged over seeds.
 from __future__ import annotations
 
 import dataclasses
-import re
 
 import numpy as np
 
 import sensors
+from reports.summary import outage_phase
 from sensors.profiles import resolve as resolve_profile
 from sensors.settings import Overrides, Parts, SensorSettings
 
@@ -56,7 +56,6 @@ SHOWN = ("total_rms_deg", "inclination_rms_deg", "heading_rms_deg", "total_max_d
 # shown as well where every run has them (an estimator that navigates): position RMS, and
 # each GPS outage's position error at its end, the dead-reckoning drift
 NAVIGATION_SHOWN = ("pos_horizontal_rms_m",)
-_OUTAGE_END = re.compile(r"phases\.gps-outage(-\d+)?\.pos_horizontal_error_end_m")
 
 
 def _settings_with(real_settings: SensorSettings, fields: dict[str, tuple[str, ...]], extra: dict) -> SensorSettings:
@@ -115,7 +114,7 @@ def attribute(path, estimator_spec: str = "dcm", seeds: int = 3, cache: Cache | 
     sources = {source: scores_of(_settings_with(scenario.sensors, fields, extra)) for source, (fields, extra) in SOURCES.items()}
     everywhere = set.intersection(*(set(r) for rows in (off_rows, on_rows, *sources.values()) for r in rows))
     shown = SHOWN + tuple(k for k in NAVIGATION_SHOWN if k in everywhere) + tuple(
-        sorted(k for k in everywhere if _OUTAGE_END.fullmatch(k)))
+        sorted(k for k in everywhere if outage_phase(k)))
     off = mean(off_rows, shown)
     added = {source: {k: v - off[k] for k, v in mean(rows, shown).items()} for source, rows in sources.items()}
     return Attribution(scenario.meta.name, label, seed_list, off, mean(on_rows, shown), added, shown)
@@ -123,10 +122,8 @@ def attribute(path, estimator_spec: str = "dcm", seeds: int = 3, cache: Cache | 
 
 def _column(score_name: str) -> str:
     """A column's header: the score's name, with its unit; an outage's drift by its phase."""
-    outage = _OUTAGE_END.fullmatch(score_name)
-    if outage:
-        return f"{score_name.split('.')[1]} drift_m"
-    return score_name
+    phase = outage_phase(score_name)
+    return f"{phase} drift_m" if phase else score_name
 
 
 def format_attribution(a: Attribution) -> str:

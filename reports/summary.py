@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import re
+
 from contracts import Scores
 
 _PARTS = (("total", "total"), ("inclination", "inclination"), ("heading", "heading"))
-# the phases bench.scenario makes of a scenario's GPS outages: "gps-outage", or "gps-outage-1", ...
-_OUTAGE_PHASE = "gps-outage"
-_END_ERROR = ".pos_horizontal_error_end_m"
+# the end error of the phases bench.scenario makes of a scenario's GPS outages: "gps-outage",
+# or "gps-outage-1", "gps-outage-2", ...
+_OUTAGE_END_ERROR = re.compile(r"phases\.(gps-outage(?:-\d+)?)\.pos_horizontal_error_end_m")
 
 
 def run_summary(name: str, description: str, provenance: str, runs: list[tuple[str, Scores]]) -> str:
@@ -41,11 +43,16 @@ def run_summary(name: str, description: str, provenance: str, runs: list[tuple[s
     return "\n".join(lines)
 
 
+def outage_phase(score_name: str) -> str | None:
+    """The GPS outage phase whose horizontal position error at its end (the dead-reckoning
+    drift) ``score_name`` is, or None."""
+    match = _OUTAGE_END_ERROR.fullmatch(score_name)
+    return match.group(1) if match else None
+
+
 def outage_end_errors_m(values: dict[str, float]) -> dict[str, float]:
-    """Each GPS outage phase's horizontal position error at its end (the dead-reckoning drift),
-    by phase name."""
-    keys = sorted(k for k in values if k.startswith(f"phases.{_OUTAGE_PHASE}") and k.endswith(_END_ERROR))
-    return {k.removeprefix("phases.").removesuffix(_END_ERROR): values[k] for k in keys}
+    """Each GPS outage phase's horizontal position error at its end, by phase name."""
+    return {outage_phase(k): values[k] for k in sorted(values) if outage_phase(k)}
 
 
 def suite_markdown(rows: list[tuple[str, str, int, Scores]]) -> str:
