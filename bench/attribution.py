@@ -129,8 +129,8 @@ def _column(score_name: str) -> str:
 def format_attribution(a: Attribution) -> str:
     head = f"{'error source':<34}" + "".join(f"{_column(k):>22}" for k in a.shown)
     lines = [
-        f"{a.scenario}, estimator {a.estimator}, seeds {a.seeds[0]}..{a.seeds[-1]}: what each error source adds "
-        "(in each score's unit)",
+        (f"{a.scenario}, estimator {a.estimator}, seeds {a.seeds[0]}..{a.seeds[-1]}: what each error source adds "
+         "(in each score's unit)"),
         head,
         f"{'(all sources off)':<34}" + "".join(f"{a.all_off[k]:>22.3f}" for k in a.shown),
     ]
