@@ -111,10 +111,11 @@ def code_digest() -> str:
     """What every run's result depends on besides its scenario: the code of the bench, its
     contracts, reports, sensors and estimators (Python, and the estimator's compiled core),
     and the simulators' versions."""
+    import mujoco
+
     import bench
     import contracts
     import estimator
-    import mujoco
     import reports
     from estimator import _dcm32, _dcm64
 

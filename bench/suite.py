@@ -20,9 +20,9 @@ from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
-from .cache import Cache
 from contracts import ContractError, Scores
 
+from .cache import Cache
 from .pipeline import get_truth, run_dir, run_key, run_scenario, truth_key, with_seed
 from .scenario import load_scenario
 from .sensor_variants import Point, variant, variant_name

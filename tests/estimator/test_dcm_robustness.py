@@ -86,7 +86,7 @@ def _adversarial_aiding(rng: np.random.Generator, t: np.ndarray) -> dict[str, np
         arr[rng.integers(0, len(arr), k)] = rng.choice(SPECIAL, (k, *arr.shape[1:]))
     # the first fix and sample absurd but finite: a first fix is taken outright
     vel[0], pos[0], pressure[0] = 1e308, -1e308, 1e30
-    return dict(gps_t_s=gps_t, gps_pos_ned_m=pos, gps_vel_ned_m_s=vel, baro_t_s=baro_t, baro_pressure_pa=pressure)
+    return {"gps_t_s": gps_t, "gps_pos_ned_m": pos, "gps_vel_ned_m_s": vel, "baro_t_s": baro_t, "baro_pressure_pa": pressure}
 
 
 @pytest.mark.parametrize("model", [False, True], ids=["learnt field", "magnetic model"])
