@@ -102,28 +102,40 @@ def _attitude_stats(errors: AttitudeErrors, select=slice(None), prefix: str = ""
     return values
 
 
-def _navigation_errors(truth: Truth, estimate: Estimate, from_s: float = -np.inf, until_s: float = np.inf,
-                       end_error: bool = False) -> dict[str, float]:
-    """Horizontal and vertical RMS of the position and velocity estimates, where the estimator
-    gives them and the truth knows them (a recording may not), over ``from_s`` to ``until_s``:
-    before its first GPS fix no estimator can know where it is. With ``end_error``, also the
-    horizontal position error at the span's last scored sample."""
-    out: dict[str, float] = {}
-    for field, unit in (("pos_ned_m", "m"), ("vel_ned_m_s", "m_s")):
+def _navigation_error_arrays(truth: Truth, estimate: Estimate) -> dict[str, np.ndarray]:
+    """The position and velocity errors, (N, 3) at the estimate's times, where the estimator
+    gives them and the truth knows them (a recording may not)."""
+    out = {}
+    for field in ("pos_ned_m", "vel_ned_m_s"):
         est = getattr(estimate, field)
-        if est is None or not np.all(np.isfinite(getattr(truth, field))):
-            continue
-        err = est - truth.at(field, estimate.t_s)
-        ok = np.all(np.isfinite(err), axis=1) & (estimate.t_s >= from_s) & (estimate.t_s <= until_s)
+        if est is not None and np.all(np.isfinite(getattr(truth, field))):
+            out[field] = est - truth.at(field, estimate.t_s)
+    return out
+
+
+def _navigation_stats(errors: dict[str, np.ndarray], t_s: np.ndarray, from_s: float = -np.inf, until_s: float = np.inf,
+                      end_error: bool = False) -> dict[str, float]:
+    """Horizontal and vertical RMS of those errors over ``from_s`` to ``until_s``: before its
+    first GPS fix no estimator can know where it is. With ``end_error``, also the horizontal
+    position error at the span's last scored sample."""
+    out: dict[str, float] = {}
+    for field, err in errors.items():
+        ok = np.all(np.isfinite(err), axis=1) & (t_s >= from_s) & (t_s <= until_s)
         if not ok.any():
             continue
-        name = field.split("_")[0]
+        name, unit = ("pos", "m") if field == "pos_ned_m" else ("vel", "m_s")
         horizontal = np.sum(err[ok, :2] ** 2, axis=1)
         out[f"{name}_horizontal_rms_{unit}"] = float(np.sqrt(np.mean(horizontal)))
         out[f"{name}_vertical_rms_{unit}"] = float(np.sqrt(np.mean(err[ok, 2] ** 2)))
         if end_error and name == "pos":
             out["pos_horizontal_error_end_m"] = float(np.sqrt(horizontal[-1]))
     return out
+
+
+def _navigation_errors(truth: Truth, estimate: Estimate, from_s: float = -np.inf, until_s: float = np.inf,
+                       end_error: bool = False) -> dict[str, float]:
+    """``_navigation_stats`` of one span."""
+    return _navigation_stats(_navigation_error_arrays(truth, estimate), estimate.t_s, from_s, until_s, end_error)
 
 
 def tail_mean(x: np.ndarray) -> np.ndarray:
@@ -182,21 +194,22 @@ def score(truth: Truth, measurements: Measurements, estimate: Estimate, errors: 
     values["convergence_time_s"] = convergence_time_s(errors)
     valid = reference_valid(truth, errors.t_s)
     first_fix_s = measurements.gps_available_t_s[0] if len(measurements.gps_available_t_s) else np.inf
+    navigation = _navigation_error_arrays(truth, estimate)  # once, for the run and each phase
     for phase in truth.meta.get("phases", []):
         # a recording's reference has gaps (occlusions): score only where it was measured
         inside = (errors.t_s >= phase["start_s"]) & (errors.t_s <= phase["end_s"]) & valid
         if inside.any():
             prefix = f"phases.{phase['name']}."
             values |= _attitude_stats(errors, inside, prefix=prefix)
-            navigation = _navigation_errors(truth, estimate, max(first_fix_s, phase["start_s"]), phase["end_s"], end_error=True)
-            values |= {prefix + name: value for name, value in navigation.items()}
+            spans = _navigation_stats(navigation, estimate.t_s, max(first_fix_s, phase["start_s"]), phase["end_s"], end_error=True)
+            values |= {prefix + name: value for name, value in spans.items()}
     injected_known = bool(np.all(np.isfinite(measurements.injected_gyro_bias_rad_s)))  # unknown in recordings
     if estimate.gyro_bias_rad_s is not None and len(estimate) == len(measurements.imu_t_s) and injected_known:
         # the offset the estimator ended with, over the last tenth of the run
         diff = tail_mean(estimate.gyro_bias_rad_s - measurements.injected_gyro_bias_rad_s)
         values["gyro_bias_error_end_deg_s"] = float(np.degrees(np.linalg.norm(diff)))
     values |= _offset_errors(measurements, estimate)
-    values |= _navigation_errors(truth, estimate, first_fix_s)
+    values |= _navigation_stats(navigation, estimate.t_s, first_fix_s)
     for name, count in estimate.meta.get("diagnostics", {}).items():
         if isinstance(count, (int, float)) and not isinstance(count, bool):
             values[f"diag.{name}"] = float(count)
