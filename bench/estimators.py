@@ -6,7 +6,8 @@ their own with ``register(name, fn)`` or an entry point in the ``dcm_bench.estim
 group of their own package (the entry point names a callable ``fn(measurements) -> Estimate``).
 
 A name may carry DCM configuration overrides: ``dcm:gravity_kp_per_s=0.02,heading_ki_per_s2=0``;
-``dcm:mag_calibration=FILE`` loads a magnetometer calibration ``bench calibrate`` wrote.
+``dcm:mag_calibration=FILE`` loads a magnetometer calibration ``bench calibrate`` wrote,
+``dcm:imu_calibration=FILE`` an accelerometer and gyro calibration (``bench calibrate --sensor imu``).
 """
 
 from __future__ import annotations
@@ -24,11 +25,14 @@ import numpy as np
 import estimator
 from contracts import GRAVITY_M_S2, Estimate, Measurements, dcm_from_quaternion_wxyz
 
+from .imucal import ImuCalibration
 from .magcal import CalibrationError, MagCalibration
 
 EstimatorFn = Callable[[Measurements], Estimate]
 ENTRY_POINT_GROUP = "dcm_bench.estimators"
-MAG_CALIBRATION = "mag_calibration"  # the override naming a calibration file, not a DcmConfig field
+MAG_CALIBRATION = "mag_calibration"  # the overrides naming a calibration file, not DcmConfig fields
+IMU_CALIBRATION = "imu_calibration"
+CALIBRATIONS = {MAG_CALIBRATION: MagCalibration, IMU_CALIBRATION: ImuCalibration}
 
 
 class EstimatorError(ValueError):
@@ -41,10 +45,11 @@ def run_dcm(
     use_mag: bool = True,
     use_gps: bool = True,
     mag_calibration: MagCalibration | None = None,
+    imu_calibration: ImuCalibration | None = None,
     **overrides,
 ) -> Estimate:
     """The DCM estimator, told only what a user would configure (the local declination, a
-    magnetometer calibration; the GPS delay stays the receiver-class default, never the true
+    magnetometer calibration, an IMU calibration its sensor driver applies; the GPS delay stays the receiver-class default, never the true
     one in meta), and where the field came from the world magnetic model (a simulation, not
     a recording's readings at rest) the model's magnitude and inclination, as a flight
     controller holds them for its position."""
@@ -56,6 +61,9 @@ def run_dcm(
     config = estimator.DcmConfig(**{"mag_declination_rad": meas.meta["mag_declination_rad"], **model, **overrides})
     if mag_calibration is not None:
         config = mag_calibration.configure(config)
+    raw = meas
+    if imu_calibration is not None:
+        meas = imu_calibration.apply(meas)
     streams = dict(mag_t_s=meas.mag_t_s, mag_uT=meas.mag_uT) if use_mag else {}
     if use_gps:
         streams.update(
@@ -65,7 +73,8 @@ def run_dcm(
             baro_t_s=meas.baro_t_s,
             baro_pressure_pa=meas.baro_pressure_pa,
         )
-    return estimator.replay(meas.imu_t_s, meas.gyro_rad_s, meas.accel_m_s2, config=config, precision=precision, **streams)
+    est = estimator.replay(meas.imu_t_s, meas.gyro_rad_s, meas.accel_m_s2, config=config, precision=precision, **streams)
+    return est if imu_calibration is None else imu_calibration.raw_offsets(est, raw)
 
 
 def _rate_hz(t_s: np.ndarray) -> float:
@@ -181,7 +190,7 @@ def code_key(label: str) -> list[str]:
     base, _, overrides = label.partition(":")
     calibrations = [hashlib.sha256(Path(value.strip()).read_bytes()).hexdigest()
                     for _, key, sep, value in _override_items(overrides)
-                    if sep and key == MAG_CALIBRATION and Path(value.strip()).is_file()]
+                    if sep and key in CALIBRATIONS and Path(value.strip()).is_file()]
     return calibrations + _code_of(base)
 
 
@@ -234,18 +243,18 @@ def _override_items(text: str) -> list[tuple[str, str, str, str]]:
     return items
 
 
-def _parse_overrides(base: str, text: str) -> dict[str, float | MagCalibration]:
+def _parse_overrides(base: str, text: str) -> dict[str, float | MagCalibration | ImuCalibration]:
     fields = {f.name for f in dataclasses.fields(estimator.DcmConfig)}
     out = {}
     for item, key, sep, value in _override_items(text):
-        if sep and key == MAG_CALIBRATION:
+        if sep and key in CALIBRATIONS:
             try:
-                out[key] = MagCalibration.load(value.strip())
+                out[key] = CALIBRATIONS[key].load(value.strip())
             except CalibrationError as exc:
-                raise EstimatorError(f"estimator {base}: override {MAG_CALIBRATION}: {exc}") from None
+                raise EstimatorError(f"estimator {base}: override {key}: {exc}") from None
             continue
         if not sep or key not in fields:
-            keys = ", ".join(sorted(fields | {MAG_CALIBRATION}))
+            keys = ", ".join(sorted(fields | set(CALIBRATIONS)))
             raise EstimatorError(f"estimator {base}: override {item!r} is not KEY=VALUE with KEY one of {keys}")
         try:
             out[key] = float(value)
@@ -269,7 +278,7 @@ def resolve(spec: str) -> tuple[str, EstimatorFn]:
         raise EstimatorError(f"estimator {base!r} takes no configuration overrides ({spec!r})")
     kwargs = _parse_overrides(base, overrides)
     try:  # built once here so that a bad setting fails before anything is flown
-        config = estimator.DcmConfig(**{k: v for k, v in kwargs.items() if k != MAG_CALIBRATION})
+        config = estimator.DcmConfig(**{k: v for k, v in kwargs.items() if k not in CALIBRATIONS})
         if MAG_CALIBRATION in kwargs:
             kwargs[MAG_CALIBRATION].configure(config)
     except (TypeError, ValueError) as exc:

@@ -6,9 +6,13 @@
    separate what the consumer parts cost from what the estimator does, the DCM again with the
    injected errors calibrated away (the compass's iron, then the accelerometer's offset, scale
    and misalignment, then the gyro's scale and misalignment), and the accelerometer floor:
-   the tilt the accelerometer's errors alone put on the turn's specific force.
+   the tilt the accelerometer's errors alone put on the turn's specific force. Then the
+   unit as a user would calibrate it: ``bench calibrate`` on the rig's gimbal programme
+   flown with this unit (the compass, then the IMU too), as a flight controller's set-up has
+   its accelerometer calibrated before the first flight.
 2. The accelerometer offset the DCM ended with against the injected one, and against the
-   accelerometer's whole error (scale and misalignment acting on the specific force too).
+   accelerometer's whole error (scale and misalignment acting on the specific force too);
+   with the rig's calibrations, what the DCM adds to the calibrated offset is the drift.
 3. Horizontal position RMS against the GPS fixes' own error (from the first fix on).
 4. Horizontal position error at the end of the 30 s outage of ``gps-outage-turn``, also with
    the compass calibrated and without the compass, and the attitude in that turn beside the
@@ -25,9 +29,10 @@ from pathlib import Path
 
 import numpy as np
 
+from bench import imucal
 from bench.cache import Cache
 from bench.estimators import resolve, run_dcm
-from bench.magcal import MagCalibration
+from bench.magcal import MagCalibration, calibrate_measurements
 from bench.pipeline import get_measurements, get_truth, with_seed
 from bench.scenario import load_scenario
 from bench.score import errors_of, score, tail_mean
@@ -36,12 +41,28 @@ from contracts import Estimate, Measurements, Truth
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 
 
-def _flight(name: str, seed: int, cache: Cache, profile: str | None = None) -> tuple[Truth, Measurements]:
+def _scenario(name: str, seed: int, profile: str | None = None):
     scenario = with_seed(load_scenario(SCENARIOS / f"{name}.toml")[0], seed)
     if profile is not None:
         scenario = scenario.model_copy(update={"sensors": dataclasses.replace(scenario.sensors, profile=profile)})
+    return scenario
+
+
+def _fly(scenario, cache: Cache) -> tuple[Truth, Measurements]:
     truth, key, _ = get_truth(scenario, cache)
     return truth, get_measurements(scenario, truth, key, cache)
+
+
+def _flight(name: str, seed: int, cache: Cache, profile: str | None = None) -> tuple[Truth, Measurements]:
+    return _fly(_scenario(name, seed, profile), cache)
+
+
+def _rig_calibrations(name: str, seed: int, cache: Cache, profile: str | None = None) -> tuple[MagCalibration, imucal.ImuCalibration]:
+    """The calibrations ``bench calibrate`` fits on the rig's gimbal programme for the unit
+    that flies ``name`` with ``seed``: the rig given that scenario's sensors and seed."""
+    rig = _scenario("rig-gimbal", seed).model_copy(update={"sensors": _scenario(name, seed, profile).sensors})
+    truth, meas = _fly(rig, cache)
+    return calibrate_measurements(meas), imucal.fit(meas, truth)
 
 
 def _rms_deg(x: np.ndarray) -> float:
@@ -103,7 +124,9 @@ def inclination_table(seeds: list[int], cache: Cache) -> None:
     print("bank-45-sustained, inclination RMS (deg) in the turn, the whole run's in brackets:\n"
           "  the DCM with GPS aiding / without it / VQF;\n"
           "  calibrated: the DCM with GPS given the compass / it and the accelerometer / all three (the gyro's scale\n"
-          "  and misalignment too) calibrated;\n"
+          "  and misalignment too) calibrated, perfectly (the injected values);\n"
+          "  rig: the same with what bench calibrate fits on the rig's gimbal programme for this unit: the compass /\n"
+          "  it and the IMU (accelerometer offset, both gain matrices and temperature coefficients);\n"
           "  floor: the tilt the accelerometer's injected errors put on the turn's specific force (misalignment alone)")
     for profile in (None, "tactical"):
         for seed in seeds:
@@ -114,11 +137,15 @@ def inclination_table(seeds: list[int], cache: Cache) -> None:
             accel = _accel_calibrated(meas)
             calibrated = [_turn_and_run_rms_deg(truth, run_dcm(m, mag_calibration=cal), in_turn)[0]
                           for m in (meas, accel, _gyro_calibrated(accel))]
+            rig_mag, rig_imu = _rig_calibrations("bank-45-sustained", seed, cache, profile)
+            rig = [_turn_and_run_rms_deg(truth, run_dcm(meas, mag_calibration=rig_mag, **kw), in_turn)[0]
+                   for kw in ({}, {"imu_calibration": rig_imu})]
             g_turn = float(np.median(np.linalg.norm(truth.at("specific_force_body_m_s2", meas.imu_t_s[in_turn]), axis=1)))
             floor, misalignment = _accelerometer_floor_deg(meas, g_turn)
             label = f"{profile or 'consumer'} seed {seed}"
             print(f"  {label:18s} " + " / ".join(f"{t:5.2f} [{w:5.2f}]" for t, w in row)
                   + "    calibrated: " + " / ".join(f"{c:4.2f}" for c in calibrated)
+                  + "    rig: " + " / ".join(f"{c:4.2f}" for c in rig)
                   + f"    floor {floor:4.2f} [{misalignment:4.2f}]")
 
 
@@ -134,11 +161,14 @@ def offsets_and_position(seeds: list[int], cache: Cache) -> None:
         gain_error = np.asarray(meas.meta["injected"]["accel_gain_matrix"]) - np.eye(3)
         whole = tail_mean(meas.injected_accel_bias_m_s2 + truth.at("specific_force_body_m_s2", meas.imu_t_s) @ gain_error.T)
         ratio, est_rms = scores["accel_offset_error_end_ratio"], scores["pos_horizontal_rms_m"]
+        rig_mag, rig_imu = _rig_calibrations("bank-45-sustained", seed, cache)
+        rig = score(truth, meas, run_dcm(meas, mag_calibration=rig_mag, imu_calibration=rig_imu))
         gps_pos = truth.at("pos_ned_m", meas.gps_t_s)
         gps_rms = np.sqrt(np.mean(np.sum((meas.gps_pos_ned_m[:, :2] - gps_pos[:, :2]) ** 2, axis=1)))
         print(f"  seed {seed}: offset learnt {np.round(learnt, 3)}, injected {np.round(injected, 3)} (whole "
               f"{np.round(whole, 3)}), error "
-              f"{100 * ratio:.0f} % of it; position RMS {est_rms:.2f} m against the fixes' {gps_rms:.2f} m "
+              f"{100 * ratio:.0f} % of it (rig-calibrated {100 * rig['accel_offset_error_end_ratio']:.0f} %, "
+              f"{rig['accel_offset_error_end_m_s2']:.3f} m/s^2); position RMS {est_rms:.2f} m against the fixes' {gps_rms:.2f} m "
               f"({est_rms / gps_rms:.2f}x)")
 
 

@@ -80,6 +80,16 @@ def test_a_bad_calibration_file_is_named_with_its_field(tmp_path, fields, messag
         resolve(f"dcm:mag_calibration={bad}")
 
 
+def test_a_bad_imu_calibration_file_is_named_with_its_field(tmp_path):
+    import json
+
+    bad = tmp_path / "imu.json"
+    bad.write_text(json.dumps({"kind": "imu_calibration", "accel_offset_m_s2": [0.1, 0.2]}))
+    with pytest.raises(EstimatorError, match=r"estimator dcm: override imu_calibration: .*imu\.json: accel_offset_m_s2 = "
+                       r"\[0\.1, 0\.2\]: must be 3 numbers"):
+        resolve(f"dcm:imu_calibration={bad}")
+
+
 def test_a_missing_calibration_file_fails_before_flying(tmp_path, capsys):
     missing = tmp_path / "nope.json"
     args = ["run", str(SMOKE), "--out", str(tmp_path / "r"), "--cache-dir", str(tmp_path / "c"),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
@@ -71,3 +72,31 @@ def test_bad_scenario_table_names_file_and_key(tmp_path, capsys):
 def test_mujoco_scenarios_validate(path):
     sc = load_mujoco_scenario(path)
     assert sc.meta.name == path.stem and sc.vehicle.backend == "mujoco"
+
+
+def test_calibrate_the_imu_on_the_gimbal_and_fly_with_it(tmp_path, capsys):
+    out = tmp_path / "imu.json"
+    assert main(["calibrate", str(SCENARIOS / "rig-gimbal.toml"), "--sensor", "imu", "-o", str(out), "--no-cache"]) == 0
+    text = capsys.readouterr().out
+    assert "against the injected values" in text and f"dcm:imu_calibration={out}" in text
+    doc = json.loads(out.read_text())
+    assert doc["kind"] == "imu_calibration" and "rig-gimbal.toml" in doc["source"]
+    # the consumer part's gains are off the identity by up to 3 % (scale) and 2 % (cross-axis)
+    assert 0.005 < np.max(np.abs(np.array(doc["accel_matrix"]) - np.eye(3))) < 0.06
+
+    from bench.estimators import code_key, resolve
+
+    label, _ = resolve(f"dcm:imu_calibration={out}")
+    assert code_key(label) and code_key(label)[0] == hashlib.sha256(out.read_bytes()).hexdigest()
+
+
+def test_the_imu_calibration_needs_the_rigs_motion(tumble_measurements, tmp_path, capsys):
+    path = tumble_measurements.save(tmp_path / "meas.npz")
+    assert main(["calibrate", str(path), "--sensor", "imu", "-o", str(tmp_path / "imu.json")]) == 2
+    assert "calibrated against the rig's own motion" in capsys.readouterr().err
+    text = (SCENARIOS / "quadrotor-path.toml").read_text().replace("duration_s = 56", "duration_s = 8")
+    (tmp_path / "hover.toml").write_text(text)  # a hover: the specific force stays on body z
+    assert main(["calibrate", str(tmp_path / "hover.toml"), "--sensor", "imu", "-o", str(tmp_path / "imu.json"),
+                 "--no-cache"]) == 1
+    assert "refused: the specific force spread only" in capsys.readouterr().err
+    assert not (tmp_path / "imu.json").exists()
