@@ -16,7 +16,8 @@
 3. Horizontal position RMS against the GPS fixes' own error (from the first fix on).
 4. Horizontal position error at the end of the 30 s outage of ``gps-outage-turn``, also with
    the compass calibrated and without the compass, and the attitude in that turn beside the
-   DCM's without GPS: where the uncalibrated compass and GPS together do worse than either.
+   DCM's without GPS: where the uncalibrated compass and GPS together do worse than either;
+   and with the unit calibrated on the rig.
 
 Run: .venv/bin/python benchmarks/gps_aiding.py [--seeds 5 6 7 8] [--cache-dir build/cache]
 """
@@ -174,7 +175,8 @@ def offsets_and_position(seeds: list[int], cache: Cache) -> None:
 
 def outage(seeds: list[int], cache: Cache) -> None:
     print("\ngps-outage-turn: horizontal position error through the 30 s outage (m), and inclination / heading RMS\n"
-          "  in the turn (deg), for the DCM as configured, with the compass calibrated, and without the compass or GPS")
+          "  in the turn (deg), for the DCM as configured, with the compass calibrated, without the compass or GPS,\n"
+          "  and with the unit's compass and IMU calibrated on the rig")
     start_s, end_s = load_scenario(SCENARIOS / "gps-outage-turn.toml")[0].sensors.gps_outages[0]
     for seed in seeds:
         truth, meas = _flight("gps-outage-turn", seed, cache)
@@ -187,6 +189,8 @@ def outage(seeds: list[int], cache: Cache) -> None:
             "no compass": run_dcm(meas, use_mag=False),
             "no GPS": run_dcm(meas, use_gps=False),
         }
+        rig_mag, rig_imu = _rig_calibrations("gps-outage-turn", seed, cache)
+        runs["rig-calibrated"] = run_dcm(meas, mag_calibration=rig_mag, imu_calibration=rig_imu)
         cells = []
         for name, est in runs.items():
             errors = errors_of(truth, est)
