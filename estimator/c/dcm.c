@@ -912,7 +912,12 @@ void dcm_update_gps(dcm_state *state, double t_avail_s, const dcm_real pos_ned_m
             gps_attitude(state, t_meas, vel_ned_m_s, ins_m, T);
         }
         /* Complementary filter: velocity and position towards the fix, velocity also from the
-         * position innovation; vertical position mostly from the barometer when there is one. */
+         * position innovation. With a barometer the vertical position is the barometer's
+         * alone, its offset tied to GPS altitude slowly (dcm_update_baro, baro_offset_time_s):
+         * pulled towards GPS altitude as well, the position sits between the two, and with
+         * the velocity held to GPS the barometer's third-order loop can balance that pull
+         * only by a vertical accelerometer offset, kv x pull (0.2 m/s^2 for 4 m of GPS
+         * altitude error). */
         dcm_real kv = s->gps_vel_gain_per_s * T, kp = s->gps_pos_gain_per_s * T, kpv = s->gps_pos_vel_gain_per_s2 * T;
         kv = kv > DCM_REAL(1) ? DCM_REAL(1) : kv;
         kp = kp > DCM_REAL(1) ? DCM_REAL(1) : kp;
@@ -922,7 +927,7 @@ void dcm_update_gps(dcm_state *state, double t_avail_s, const dcm_real pos_ned_m
             cp[i] = kp * dp[i];
         }
         if (state->have_baro) {
-            cp[2] *= DCM_REAL(0.1);
+            cp[2] = DCM_REAL(0);
             cv[2] = kv * dv[2];
         }
         shift_navigation(state, cv, cp);

@@ -201,7 +201,8 @@ typedef struct {
     dcm_real mag_soft_iron_matrix[3][3];        /* identity; must have a positive determinant */
     /* Complementary filter of velocity and position, gains per second of fix interval:
      * velocity towards GPS velocity, position towards GPS position, velocity from the
-     * position innovation. */
+     * position innovation. With a barometer, vertical position follows it alone (its
+     * offset follows GPS altitude, baro_offset_time_s). */
     dcm_real gps_vel_gain_per_s;         /* 1 */
     dcm_real gps_pos_gain_per_s;         /* 0.5 */
     dcm_real gps_pos_vel_gain_per_s2;    /* 0.1 */
