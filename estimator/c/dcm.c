@@ -952,7 +952,11 @@ accepted:
     }
     d->dead_reckoning_s = DCM_REAL(0);
     if (state->have_baro) {
-        /* Baro offset: calibrated slowly against GPS altitude, set at once by the first fix. */
+        /* Baro offset: calibrated slowly against GPS altitude, set at once by the first fix.
+         * The altitude moves with it at once: left to the barometer's loop, the offset's drift
+         * would be a vertical velocity that GPS velocity denies, and the loop would balance
+         * the two with a vertical accelerometer offset (kv x the drift: 0.05 m/s^2 while a
+         * 5 m difference is taken over 100 s). */
         dcm_real off = state->baro_alt_m + pos_ned_m[2];
         if (!state->have_baro_offset_from_gps) {
             state->baro_offset_m = off;
@@ -960,7 +964,10 @@ accepted:
         } else {
             dcm_real T = (dcm_real)(t_meas - state->last_gps_t_s);
             dcm_real k = T > DCM_REAL(0) ? T / s->baro_offset_time_s : DCM_REAL(0);
-            state->baro_offset_m += (k > DCM_REAL(1) ? DCM_REAL(1) : k) * (off - state->baro_offset_m);
+            dcm_real step = (k > DCM_REAL(1) ? DCM_REAL(1) : k) * (off - state->baro_offset_m);
+            state->baro_offset_m += step;
+            dcm_real none[3] = {0, 0, 0}, dp[3] = {0, 0, step};
+            shift_navigation(state, none, dp);
         }
     }
     state->last_gps_t_s = t_meas;

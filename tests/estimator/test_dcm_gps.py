@@ -274,6 +274,26 @@ def test_accel_offset_recovered_within_20_percent_after_120_s(offset):
     assert np.all(np.abs(learnt[:2]) < 0.05)
 
 
+def test_a_gps_altitude_error_is_not_learnt_as_an_accelerometer_offset():
+    """GPS altitude 5 m off (its correlated error), the barometer right: the barometer's offset
+    takes the difference slowly, the altitude moving with it, and the vertical position follows
+    the barometer. Pulled towards GPS altitude as well, and moved by the offset's drift through
+    the barometer's loop, the position wanted a vertical velocity that GPS velocity denied, and
+    the loop balanced the two with a vertical accelerometer offset: 0.14 m/s^2 after 60 s here."""
+    t, R, gyro, f, mag, pos, vel = _straight(60.0)
+    gps_t, gps_p, gps_v = _gps(t, pos, vel)
+    gps_p[:, 2] += np.where(gps_t > 20.0, 5.0, 0.0)  # from 20 s: after the barometer's offset was set
+    baro_t = t[::2]
+    est, trace = estimator.replay_with_trace(t, gyro, f, mag_t_s=t, mag_uT=mag, gps_t_s=gps_t, gps_pos_ned_m=gps_p,
+                                             gps_vel_ned_m_s=gps_v, baro_t_s=baro_t,
+                                             baro_pressure_pa=_isa_pressure_pa(500.0 - pos[::2, 2]), config=_config())
+    learnt_z = trace["accel_offset_z_m_s2"][t > 30.0]
+    # exact readings and nothing inconsistent left in the vertical: no offset, to rounding
+    assert np.abs(learnt_z).max() < 1e-9
+    # the altitude moves to GPS's at the barometer offset's pace: 5 m x (1 - exp(-40 s / 100 s)) = 1.6 m
+    assert 1.0 < est.pos_ned_m[-1, 2] - pos[-1, 2] < 2.2
+
+
 def test_heading_from_gps_without_magnetometer_in_crosswind():
     # Heading 30 deg, a 15 m/s wind from the side: the course over ground is 16.7 deg off the
     # heading. The estimator starts at heading 0, takes the course at the first fix (the crab
