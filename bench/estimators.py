@@ -8,6 +8,8 @@ group of their own package (the entry point names a callable ``fn(measurements) 
 A name may carry DCM configuration overrides: ``dcm:gravity_kp_per_s=0.02,heading_ki_per_s2=0``;
 ``dcm:mag_calibration=FILE`` loads a magnetometer calibration ``bench calibrate`` wrote,
 ``dcm:imu_calibration=FILE`` an accelerometer and gyro calibration (``bench calibrate --sensor imu``).
+Every other estimator takes those two as well (``vqf:imu_calibration=FILE``): its readings are
+calibrated before it sees them, so the filters compare on the same calibrated unit.
 """
 
 from __future__ import annotations
@@ -263,6 +265,18 @@ def _parse_overrides(base: str, text: str) -> dict[str, float | MagCalibration |
     return out
 
 
+def _calibrated(fn: EstimatorFn, mag: MagCalibration | None, imu: ImuCalibration | None) -> EstimatorFn:
+    """Any estimator given calibrated readings, as a flight controller's sensor driver passes
+    them on (the DCM takes its calibrations itself: the magnetometer's seeds its iron learner)."""
+    def run(meas: Measurements) -> Estimate:
+        readings = meas if mag is None else dataclasses.replace(meas, mag_uT=mag.apply(meas.mag_uT))
+        readings = readings if imu is None else imu.apply(readings)
+        est = fn(readings)
+        return est if imu is None else imu.raw_offsets(est, meas)
+
+    return run
+
+
 def resolve(spec: str) -> tuple[str, EstimatorFn]:
     """``name`` or ``name:key=value,...`` -> (label, callable)."""
     base, _, overrides = spec.partition(":")
@@ -274,9 +288,13 @@ def resolve(spec: str) -> tuple[str, EstimatorFn]:
         fn = loader()
     if not overrides:
         return spec, fn
-    if not base.startswith("dcm"):
-        raise EstimatorError(f"estimator {base!r} takes no configuration overrides ({spec!r})")
     kwargs = _parse_overrides(base, overrides)
+    if not base.startswith("dcm"):
+        others = sorted(set(kwargs) - set(CALIBRATIONS))
+        if others:
+            raise EstimatorError(f"estimator {base!r} takes only the calibration overrides ({', '.join(sorted(CALIBRATIONS))}), "
+                                 f"not {', '.join(others)} ({spec!r})")
+        return spec, _calibrated(fn, kwargs.get(MAG_CALIBRATION), kwargs.get(IMU_CALIBRATION))
     try:  # built once here so that a bad setting fails before anything is flown
         config = estimator.DcmConfig(**{k: v for k, v in kwargs.items() if k not in CALIBRATIONS})
         if MAG_CALIBRATION in kwargs:

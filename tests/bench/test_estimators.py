@@ -47,7 +47,8 @@ def test_unknown_names_and_bad_overrides_are_named():
         resolve("nope")
     with pytest.raises(EstimatorError, match="override 'kp=1' is not KEY=VALUE with KEY one of"):
         resolve("dcm:kp=1")
-    with pytest.raises(EstimatorError, match="takes no configuration overrides"):
+    with pytest.raises(EstimatorError, match=r"'vqf' takes only the calibration overrides \(imu_calibration, "
+                       r"mag_calibration\), not gravity_kp_per_s"):
         resolve("vqf:gravity_kp_per_s=1")
 
 

@@ -84,6 +84,18 @@ def test_the_calibration_takes_the_accelerometer_errors_off_another_run(calibrat
     assert rms_fixed < 1.0 and rms_fixed < rms_raw / 3
 
 
+def test_a_reference_filter_is_given_the_calibrated_readings(calibration, tumble_truth, tmp_path):
+    from bench.estimators import resolve
+
+    tumble = sensors.simulate(tumble_truth, CONSUMER_IRON, SEED)
+    path = calibration.save(tmp_path / "imu.json")
+    rms = {spec: float(np.degrees(np.sqrt(np.mean(errors_of(tumble_truth, resolve(spec)[1](tumble)).inclination_rad ** 2))))
+           for spec in ("vqf", f"vqf:imu_calibration={path}")}
+    # VQF on the raw readings carries the accelerometer's errors (2.5-3 deg over three units),
+    # on the calibrated ones 0.16-0.25 deg: a third of the DCM's bound above is room enough
+    assert rms[f"vqf:imu_calibration={path}"] < min(0.5, rms["vqf"] / 3)
+
+
 def test_offsets_are_reported_as_the_raw_sensors(calibration, gimbal_measurements):
     corrected = calibration.apply(gimbal_measurements)
     inner = run_dcm(corrected)  # the estimator on the corrected readings, its offsets as it learnt them
