@@ -115,9 +115,10 @@ def _calibrate_imu(args, truth, meas, label) -> int:
           f"gyro (deg/s/K) {_fmt(np.degrees(cal.gyro_temp_coeff_rad_s_k))}")
     if "injected" in meas.meta and "accel_gain_matrix" in meas.meta["injected"]:
         e = imucal.compare_with_injected(cal, meas)
-        print(f"  against the injected values: accelerometer offset {e['accel_offset_error_m_s2'] / imucal.MG:.2f} mg, gain {e['accel_gain_error'] * 100:.3f} %, gyro gain "
-              f"{e['gyro_gain_error'] * 100:.3f} %; temperature coefficients {e['accel_temp_coeff_error_m_s2_k'] / imucal.MG:.3f} "
-              f"mg/K, {math.degrees(e['gyro_temp_coeff_error_rad_s_k']):.4f} deg/s/K")
+        print(f"  against the injected values: accelerometer offset {e['accel_offset_error_m_s2'] / imucal.MG:.2f} mg, "
+              f"gain {e['accel_gain_error'] * 100:.3f} %, gyro gain {e['gyro_gain_error'] * 100:.3f} %; temperature "
+              f"coefficients {e['accel_temp_coeff_error_m_s2_k'] / imucal.MG:.3f} mg/K, "
+              f"{math.degrees(e['gyro_temp_coeff_error_rad_s_k']):.4f} deg/s/K")
     cal.save(args.output)
     print(f"wrote {args.output} (use it: --estimator dcm:imu_calibration={args.output})")
     return EXIT_OK

@@ -51,8 +51,8 @@ def run_dcm(
     **overrides,
 ) -> Estimate:
     """The DCM estimator, told only what a user would configure (the local declination, a
-    magnetometer calibration, an IMU calibration its sensor driver applies; the GPS delay stays the receiver-class default, never the true
-    one in meta), and where the field came from the world magnetic model (a simulation, not
+    magnetometer calibration, an IMU calibration its sensor driver applies; the GPS delay
+    stays the receiver-class default, never the true one in meta), and where the field came from the world magnetic model (a simulation, not
     a recording's readings at rest) the model's magnitude and inclination, as a flight
     controller holds them for its position."""
     model = {}
@@ -63,10 +63,7 @@ def run_dcm(
     config = estimator.DcmConfig(**{"mag_declination_rad": meas.meta["mag_declination_rad"], **model, **overrides})
     if mag_calibration is not None:
         config = mag_calibration.configure(config)
-    raw = meas
-    if imu_calibration is not None:
-        meas = imu_calibration.apply(meas)
-    streams = dict(mag_t_s=meas.mag_t_s, mag_uT=meas.mag_uT) if use_mag else {}
+    streams = {"mag_t_s": meas.mag_t_s, "mag_uT": meas.mag_uT} if use_mag else {}
     if use_gps:
         streams.update(
             gps_t_s=meas.gps_available_t_s,
@@ -75,8 +72,9 @@ def run_dcm(
             baro_t_s=meas.baro_t_s,
             baro_pressure_pa=meas.baro_pressure_pa,
         )
-    est = estimator.replay(meas.imu_t_s, meas.gyro_rad_s, meas.accel_m_s2, config=config, precision=precision, **streams)
-    return est if imu_calibration is None else imu_calibration.raw_offsets(est, raw)
+    imu = meas if imu_calibration is None else imu_calibration.apply(meas)  # as the sensor driver passes them on
+    est = estimator.replay(imu.imu_t_s, imu.gyro_rad_s, imu.accel_m_s2, config=config, precision=precision, **streams)
+    return est if imu_calibration is None else imu_calibration.raw_offsets(est, meas)
 
 
 def _rate_hz(t_s: np.ndarray) -> float:

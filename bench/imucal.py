@@ -63,7 +63,6 @@ MIN_SAMPLES = 200
 CLIPPED_PLATEAU = 5  # samples at one extreme: more than a quantised peak holds at these rates
 MG = GRAVITY_M_S2 / 1000.0  # m/s^2 per milli-g, as datasheets give offsets
 STANDARD_TEMPERATURE_K = 288.15
-AXES = ("x", "y", "z")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,7 +118,8 @@ class ImuCalibration:
         return {
             "kind": FORMAT,
             "version": FORMAT_VERSION,
-            "model": "f = accel_matrix @ (a_raw - accel_offset_m_s2); w = gyro_matrix @ g_raw; body axes",
+            "model": "f = accel_matrix @ (a_raw - accel_offset_m_s2 - accel_temp_coeff_m_s2_k (T - temperature_ref_k)); "
+                     "w = gyro_matrix @ (g_raw - gyro_temp_coeff_rad_s_k (T - T_first)); body axes",
             "accel_offset_m_s2": self.accel_offset_m_s2.tolist(),
             "accel_matrix": self.accel_matrix.tolist(),
             "gyro_matrix": self.gyro_matrix.tolist(),
@@ -245,8 +245,8 @@ def fit(meas: Measurements, truth: Truth, source: str = "") -> ImuCalibration:
 def compare_with_injected(cal: ImuCalibration, meas: Measurements) -> dict[str, float]:
     """The calibration against the sensor layer's injected unit: the offset's error (m/s^2,
     against the injected offset's mean over the run, its value near the mean temperature),
-    the largest element of each gain matrix's error
-    (corrected gain less the identity), and the temperature coefficients' largest errors."""
+    the largest element of each gain matrix's error (corrected gain less the identity), and
+    the temperature coefficients' largest errors."""
     inj = meas.meta["injected"]
     Ka, Kg = np.asarray(inj["accel_gain_matrix"]), np.asarray(inj["gyro_gain_matrix"])
     return {
