@@ -81,7 +81,7 @@ class ImuCalibration:
     n_samples: int
     source: str = ""
 
-    def _temperature_terms(self, meas: Measurements) -> tuple[np.ndarray, np.ndarray] | None:
+    def temperature_terms(self, meas: Measurements) -> tuple[np.ndarray, np.ndarray] | None:
         """The accelerometer's and the gyro's temperature-driven offsets per IMU sample, (N, 3)
         each; None where the recording has no usable IMU temperature."""
         temperature = meas.imu_temperature_k
@@ -95,7 +95,7 @@ class ImuCalibration:
         """The readings the estimator is given: accelerometer and gyro corrected."""
         accel = np.asarray(meas.accel_m_s2, dtype=np.float64) - self.accel_offset_m_s2
         gyro = np.asarray(meas.gyro_rad_s, dtype=np.float64)
-        terms = self._temperature_terms(meas)
+        terms = self.temperature_terms(meas)
         if terms is not None:
             accel, gyro = accel - terms[0], gyro - terms[1]
         return dataclasses.replace(meas, accel_m_s2=accel @ self.accel_matrix.T, gyro_rad_s=gyro @ self.gyro_matrix.T)
@@ -104,7 +104,7 @@ class ImuCalibration:
         """The Estimate of ``apply(meas)`` with its offsets as the raw sensor's: what the
         estimator learnt turned back through the gain matrices, plus what the calibration
         took away, so that they score against the sensor's injected offsets."""
-        terms = self._temperature_terms(meas)
+        terms = self.temperature_terms(meas)
         accel_taken, gyro_taken = terms if terms is not None else (np.zeros(3), np.zeros(3))
         changes = {}
         if est.accel_offset_m_s2 is not None:

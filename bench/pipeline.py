@@ -20,7 +20,7 @@ from reports.comparison_recording import write_comparison
 from reports.html_summary import write_error_series
 from reports.rerun_recording import write_recording
 
-from . import autopilot, jsbsim_backend, mujoco_backend
+from . import autopilot, jsbsim_backend, mujoco_backend, rig_calibration
 from .cache import Cache, key_of, source_digest
 from .estimators import code_key, resolve
 from .replay_backend import ReplayError, fly_replay, resolve_data_path
@@ -73,6 +73,8 @@ def measurements_key(scenario: Scenario, truth_key_: str) -> str:
     settings = dataclasses.asdict(scenario.sensors)
     if scenario.sensors.kalibr_imu_yaml:  # the file's content, not just its name
         settings["kalibr_sha256"] = hashlib.sha256(Path(scenario.sensors.kalibr_imu_yaml).read_bytes()).hexdigest()
+    if scenario.sensors.calibration == "rig":  # the rig's flight and the fits' code too
+        settings["rig"] = [truth_key(rig_calibration.rig_scenario(scenario)), source_digest(*rig_calibration.CODE)]
     return key_of(truth_key_, settings, scenario.meta.seed, source_digest(sensors))
 
 
@@ -102,6 +104,8 @@ def get_measurements(scenario: Scenario, truth: Truth, truth_key_: str, cache: C
     meas = cache.get_measurements(key)
     if meas is None:
         meas = sensors.simulate(truth, scenario.sensors, scenario.meta.seed)
+        if scenario.sensors.calibration == "rig":
+            meas = rig_calibration.calibrated(meas, *rig_calibration.calibrations_for(scenario, cache))
         cache.put_measurements(key, meas)
     return meas
 

@@ -266,6 +266,10 @@ class Scenario(_Strict):
                 raise ValueError("vehicle.backend = 'replay' needs a [replay] table (format, path)")
             if self.initial is not None or self.timeline:
                 raise ValueError("a replay scenario plays a recording: leave [initial] and [[timeline]] out")
+            if self.sensors.calibration != "none":
+                raise ValueError(f"sensors.calibration = {self.sensors.calibration!r}: a recording's readings are as "
+                                 "logged; calibrate the unit that made it with bench calibrate and name the files in the "
+                                 "estimator (dcm:mag_calibration=FILE,imu_calibration=FILE)")
             self._check_gates(data_phases=True)
             return self
         if self.replay is not None:

@@ -55,6 +55,9 @@ def _set(obj: Any, name: str, value: Any) -> None:
     object.__setattr__(obj, name, value)
 
 
+CALIBRATIONS = ("none", "rig")  # sensors.calibration: raw readings, or calibrated on the rig
+
+
 @dataclasses.dataclass(frozen=True)
 class Parts:
     """Swap single parts of the preset: a key of the catalogue, "" = the preset's part.
@@ -192,6 +195,10 @@ class SensorSettings:
     # subtracts (what every autopilot does on the ground); 0 = raw turn-on offset, as after
     # an in-air restart
     gyro_boot_calibration_s: float = 10.0
+    # the flight controller's calibration before the flight: "none" (the readings raw), or
+    # "rig": the compass and the IMU calibrated on the bench's rig with this unit, as bench
+    # calibrate does, and every estimator given the calibrated readings (bench.rig_calibration)
+    calibration: str = "none"
     imu_rate_hz: float = 0.0  # Hz, IMU output rate, <= the Truth rate; 0 = the Truth rate
     imu_lpf_hz: float = 0.0  # Hz, anti-alias low-pass (2nd-order Butterworth) cut-off; 0 = none
     imu_lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m, IMU from the Truth point, body FRD
@@ -216,6 +223,8 @@ class SensorSettings:
         if not isinstance(self.profile, str):
             raise ValueError(f"sensors.profile = {self.profile!r}: must be a preset name")
         _num("sensors.gyro_boot_calibration_s", self.gyro_boot_calibration_s, ge=0)
+        if self.calibration not in CALIBRATIONS:
+            raise ValueError(f"sensors.calibration = {self.calibration!r}: must be one of {', '.join(CALIBRATIONS)}")
         _num("sensors.imu_rate_hz", self.imu_rate_hz, ge=0)
         _num("sensors.imu_lpf_hz", self.imu_lpf_hz, ge=0)
         _set(self, "imu_lever_arm_m", _vec3("sensors.imu_lever_arm_m", self.imu_lever_arm_m))
