@@ -10,6 +10,10 @@
 #define TINY DCM_REAL(1e-30)
 #endif
 
+/* The magnetic model's tolerance, as a multiple of the trusted field's recent deviation from
+ * it (mag_trust). */
+#define MAG_MODEL_MARGIN DCM_REAL(3)
+
 dcm_settings dcm_settings_default(void)
 {
     dcm_settings s;
@@ -205,6 +209,8 @@ bool dcm_init(dcm_state *state, const dcm_settings *settings)
                                     : dcm_cos(s->integral_error_limit_rad);
     state->accel_norm_ref_m_s2 = state->accel_norm_lp_m_s2 = s->gravity_m_s2;
     state->mag_model_down_uT = s->mag_field_uT * dcm_sin(s->mag_inclination_rad);
+    /* Until the field has shown how close to the model it stays: the widest tolerance. */
+    state->mag_model_deviation_ratio = s->mag_model_tolerance_ratio / MAG_MODEL_MARGIN;
     dcm_iron_reset(&state->mag_iron);
     state->accel_dir_lp[2] = state->accel_dir_anchor[2] = DCM_REAL(1);
     begin_startup(state);
@@ -1320,10 +1326,21 @@ static dcm_real mag_trust(dcm_state *state, dcm_real norm_uT, dcm_real down_uT, 
     bool model = s->mag_field_uT > DCM_REAL(0);
     dcm_real ref_norm = model ? s->mag_field_uT : state->mag_reference_norm_uT;
     dcm_real ref_down = model ? state->mag_model_down_uT : state->mag_reference_down_uT;
-    dcm_real tolerance = (model ? s->mag_model_tolerance_ratio : s->mag_field_tolerance_ratio) * ref_norm;
     dcm_real deviation = dcm_fabs(norm_uT - ref_norm);
     dcm_real dip_deviation = dcm_fabs(down_uT - ref_down);
     deviation = dip_deviation > deviation ? dip_deviation : deviation;
+    dcm_real tolerance = s->mag_field_tolerance_ratio * ref_norm;
+    if (model) {
+        /* Against the model: MAG_MODEL_MARGIN times how far the trusted field has been off it
+         * of late, between the learnt reference's tolerance and mag_model_tolerance_ratio.
+         * An uncalibrated compass's iron keeps the field some uT off the model at every
+         * attitude and needs the wide tolerance; a calibrated one matches it to a few tenths
+         * of a uT, and a local field that passes the wide tolerance (a 20 uT field can change
+         * the magnitude by 10 %) is then plainly a disturbance. */
+        dcm_real ratio = MAG_MODEL_MARGIN * state->mag_model_deviation_ratio;
+        ratio = ratio > s->mag_model_tolerance_ratio ? s->mag_model_tolerance_ratio : ratio;
+        tolerance = (ratio > s->mag_field_tolerance_ratio ? ratio : s->mag_field_tolerance_ratio) * ref_norm;
+    }
     dcm_real trust = DCM_REAL(1);
     if (deviation > tolerance) {
         state->diag.mag_disturbed_count++;
@@ -1343,6 +1360,9 @@ static dcm_real mag_trust(dcm_state *state, dcm_real norm_uT, dcm_real down_uT, 
     k = k > DCM_REAL(1) ? DCM_REAL(1) : k;
     state->mag_reference_norm_uT += k * (norm_uT - state->mag_reference_norm_uT);
     state->mag_reference_down_uT += k * (down_uT - state->mag_reference_down_uT);
+    if (model) {
+        state->mag_model_deviation_ratio += k * (deviation / ref_norm - state->mag_model_deviation_ratio);
+    }
     return trust;
 }
 

@@ -110,9 +110,12 @@ typedef struct {
      * inclination (dip, down positive). Given, a sample whose magnitude or vertical component
      * is off the model's by more than mag_model_tolerance_ratio of its magnitude is disturbed
      * however long that lasts (a model is never taken afresh), and the learnt reference serves
-     * only the whole-vector comparison under GPS. Wider than mag_field_tolerance_ratio: it
-     * must pass an uncalibrated compass's iron (a few uT from an installation) and catch a
-     * local field of tens of uT. */
+     * only the whole-vector comparison under GPS. The widest tolerance: it must pass an
+     * uncalibrated compass's iron (a few uT from an installation) and catch a local field of
+     * tens of uT. It narrows to three times how far the trusted field has been off the model
+     * of late (over mag_reference_time_s), down to mag_field_tolerance_ratio: a calibrated
+     * compass matches the model closely, and a local field the widest tolerance passes is
+     * then caught. */
     dcm_real mag_field_uT;               /* 0 */
     dcm_real mag_inclination_rad;        /* 0 */
     dcm_real mag_model_tolerance_ratio;  /* 0.15 */
@@ -327,6 +330,7 @@ typedef struct {
     dcm_real mag_reference_norm_uT;   /* learnt field magnitude, 0 until the first sample */
     dcm_real mag_reference_down_uT;   /* learnt vertical component (NED down) */
     dcm_real mag_model_down_uT;       /* the magnetic model's vertical component */
+    dcm_real mag_model_deviation_ratio; /* trusted field's deviation from the model, low-passed, / its magnitude */
     dcm_real startup_elapsed_s;       /* time since the start-up phase began */
     dcm_real inv_startup_time;        /* 1 / startup_time_s, or 0 */
     dcm_real pending_correction_rad[3]; /* reference corrections (body axes) for the next step */

@@ -264,6 +264,61 @@ static void test_long_local_field_against_the_magnetic_model(void)
     }
 }
 
+/* A local field that changes the vertical component by 10 % of the field (the magnitude by 6 %):
+ * inside the model's widest tolerance (15 %, which an uncalibrated compass's iron needs), far
+ * outside what a calibrated compass, matching the model, has shown. */
+static void test_a_calibrated_compass_narrows_the_models_tolerance(void)
+{
+    const double field_ned_uT[3] = {20.0, 2.0, 45.0};
+    const double local_ned_uT[3] = {12.0, 8.0, -5.0}; /* turns the heading by 12 deg, inside the rejection angle */
+    const double disturbed_ned_uT[3] = {field_ned_uT[0] + local_ned_uT[0], field_ned_uT[1] + local_ned_uT[1],
+                                        field_ned_uT[2] + local_ned_uT[2]};
+    const dcm_real iron_uT[3] = {0, 0, 3.5}; /* an uncalibrated installation: 7 % on the vertical */
+    dcm_real truth[3][3], f[3], m_clean[3], m_local[3];
+    dcm_from_euler((dcm_real)(1 * DEG), (dcm_real)(-2 * DEG), (dcm_real)(30 * DEG), truth);
+    rest_accel(truth, f);
+    body_field(truth, field_ned_uT, m_clean);
+    body_field(truth, disturbed_ned_uT, m_local);
+    for (int uncalibrated = 0; uncalibrated < 2; uncalibrated++) {
+        dcm_settings s = dcm_settings_default();
+        s.mag_declination_rad = (dcm_real)atan2(field_ned_uT[1], field_ned_uT[0]);
+        s.mag_field_uT = (dcm_real)sqrt(field_ned_uT[0] * field_ned_uT[0] + field_ned_uT[1] * field_ned_uT[1] +
+                                        field_ned_uT[2] * field_ned_uT[2]);
+        s.mag_inclination_rad = (dcm_real)atan2(field_ned_uT[2], hypot(field_ned_uT[0], field_ned_uT[1]));
+        s.mag_iron_memory_s = 0; /* the iron stays as installed: nothing learns it here */
+        dcm_state st;
+        dcm_init(&st, &s);
+        const dcm_real gyro[3] = {0, 0, 0};
+        double worst_deg = 0.0, clean_trust = 0.0;
+        for (int k = 0; k < 100 * 120; k++) { /* 100 Hz, 60 s clean, then 60 s in the local field */
+            double t = k / 100.0;
+            dcm_real m[3];
+            for (int i = 0; i < 3; i++) {
+                m[i] = (t < 60.0 ? m_clean[i] : m_local[i]) + (dcm_real)uncalibrated * iron_uT[i];
+            }
+            dcm_update_imu(&st, t, gyro, f);
+            dcm_update_mag(&st, t, m);
+            dcm_diagnostics d = dcm_get_diagnostics(&st);
+            if (t >= 59.0 && t < 60.0) {
+                clean_trust = d.heading_trust;
+            }
+            if (t >= 60.0) {
+                dcm_real R[3][3];
+                dcm_get_dcm(&st, &R[0][0]);
+                double e = angle_between(R, truth) / DEG;
+                worst_deg = e > worst_deg ? e : worst_deg;
+            }
+        }
+        /* both trust the Earth's field, the iron's 7 % off the model included */
+        CHECK(clean_trust > 0.5, "%s: heading trust %.3g in the Earth's field", uncalibrated ? "uncalibrated" : "calibrated",
+              clean_trust);
+        if (!uncalibrated) {
+            /* exact readings: the local field is rejected from its first sample, rounding only */
+            CHECK(worst_deg < 1e-3, "calibrated: attitude error %.3g deg in a local field 10 %% off the model", worst_deg);
+        }
+    }
+}
+
 static void test_heading_converges_from_90_deg(void)
 {
     const double field_ned_uT[3] = {20.0, 0.0, 45.0};
@@ -791,6 +846,7 @@ int main(void)
     test_gyro_offset_learnt_at_rest(17.0);
     test_heading_converges_from_90_deg();
     test_long_local_field_against_the_magnetic_model();
+    test_a_calibrated_compass_narrows_the_models_tolerance();
     test_non_finite_inputs_rejected();
     test_time_faults_and_broken_dcm_recover();
     test_euler_and_quaternion_round_trip();
