@@ -33,8 +33,9 @@ import numpy as np
 from bench import imucal
 from bench.cache import Cache
 from bench.estimators import resolve, run_dcm
-from bench.magcal import MagCalibration, calibrate_measurements
+from bench.magcal import MagCalibration
 from bench.pipeline import get_measurements, get_truth, with_seed
+from bench.rig_calibration import calibrations_for
 from bench.scenario import load_scenario
 from bench.score import errors_of, score, tail_mean
 from contracts import Estimate, Measurements, Truth
@@ -60,10 +61,8 @@ def _flight(name: str, seed: int, cache: Cache, profile: str | None = None) -> t
 
 def _rig_calibrations(name: str, seed: int, cache: Cache, profile: str | None = None) -> tuple[MagCalibration, imucal.ImuCalibration]:
     """The calibrations ``bench calibrate`` fits on the rig's gimbal programme for the unit
-    that flies ``name`` with ``seed``: the rig given that scenario's sensors and seed."""
-    rig = _scenario("rig-gimbal", seed).model_copy(update={"sensors": _scenario(name, seed, profile).sensors})
-    truth, meas = _fly(rig, cache)
-    return calibrate_measurements(meas), imucal.fit(meas, truth)
+    that flies ``name`` with ``seed`` (``[sensors] calibration = "rig"`` fits the same)."""
+    return calibrations_for(_scenario(name, seed, profile), cache)
 
 
 def _rms_deg(x: np.ndarray) -> float:
