@@ -601,15 +601,29 @@ static void reset_navigation(dcm_state *state, double t_meas, const dcm_real dv[
  * steady flight only: |a| near its quiet value and no sustained turn (the weights of the
  * plain gravity reference). In a turn the velocity innovation is mostly the attitude's error
  * (a heading error of 3 deg turns a 45 deg bank's centripetal 9.8 m/s^2 by 0.5 m/s^2), which
- * must not be learnt as an offset of the sensor. */
+ * must not be learnt as an offset of the sensor.
+ * Only the correction's part along the specific force is learnt: an attitude error phi
+ * shows as phi x f, across f, where an offset is the same as a tilt (in level flight 0.1
+ * m/s^2 sideways is 0.6 deg of roll) and the tilt loops already take it. Learnt there as
+ * well, offset and tilt drift together along what no reference tells apart (30 minutes of
+ * calibrated cruise: 0.5 m/s^2 of lateral offset and 3 deg of roll). */
 static void adjust_accel_offset(dcm_state *state, const dcm_real delta_earth[3])
 {
     const dcm_settings *s = &state->settings;
     dcm_real steady = accel_trust_dev(s, dcm_fabs(state->accel_norm_lp_m_s2 - state->accel_norm_ref_m_s2)) / turn_divisor(state);
     dcm_real limit = s->accel_offset_limit_m_s2;
+    dcm_real delta[3];
     for (int j = 0; j < 3; j++) {
-        dcm_real b = state->accel_offset_m_s2[j] + steady * (state->R[0][j] * delta_earth[0] + state->R[1][j] * delta_earth[1] +
-                                                             state->R[2][j] * delta_earth[2]);
+        delta[j] = state->R[0][j] * delta_earth[0] + state->R[1][j] * delta_earth[1] + state->R[2][j] * delta_earth[2];
+    }
+    const dcm_real *f = state->accel_lp_m_s2; /* the specific force, low-passed, body axes */
+    dcm_real f2 = dcm_dot3(f, f);
+    dcm_real along = f2 > TINY ? dcm_dot3(delta, f) / f2 : DCM_REAL(0);
+    for (int j = 0; j < 3; j++) {
+        delta[j] = along * f[j];
+    }
+    for (int j = 0; j < 3; j++) {
+        dcm_real b = state->accel_offset_m_s2[j] + steady * delta[j];
         state->accel_offset_m_s2[j] = b > limit ? limit : b < -limit ? -limit : b;
     }
 }

@@ -274,6 +274,25 @@ def test_accel_offset_recovered_within_20_percent_after_120_s(offset):
     assert np.all(np.abs(learnt[:2]) < 0.05)
 
 
+def test_only_the_offset_along_the_specific_force_is_learnt_in_level_flight():
+    """A lateral offset is, in level flight, the same to every reference as a roll of offset / g:
+    the tilt loops take it, and the offset is left alone there rather than drift along with
+    the tilt; the vertical one (along the specific force) is learnt."""
+    offset = np.array([0.0, 0.2, 0.3])
+    t, R, gyro, f, mag, pos, vel = _straight(120.0)
+    gps_t, gps_p, gps_v = _gps(t, pos, vel)
+    baro_t = t[::2]
+    est, trace = estimator.replay_with_trace(t, gyro, f + offset, mag_t_s=t, mag_uT=mag, gps_t_s=gps_t,
+                                             gps_pos_ned_m=gps_p, gps_vel_ned_m_s=gps_v, baro_t_s=baro_t,
+                                             baro_pressure_pa=_isa_pressure_pa(500.0 - pos[::2, 2]), config=_config())
+    learnt = np.array([trace[f"accel_offset_{a}_m_s2"][-1] for a in "xyz"])
+    assert abs(learnt[2] - offset[2]) < 0.2 * offset[2]  # the issue's 20 % after 120 s
+    # across the specific force: nothing but the vertical's share through the 0.2 m/s^2 / g of roll
+    assert np.all(np.abs(learnt[:2]) < 0.2 * 0.2 * 0.2)
+    roll_deg = np.degrees(np.arctan2(est.R_body_to_ned[-1, 2, 1], est.R_body_to_ned[-1, 2, 2]))
+    assert roll_deg == pytest.approx(np.degrees(np.arctan2(-offset[1], G_M_S2)), abs=0.1)  # the tilt takes it
+
+
 def test_a_gps_altitude_error_is_not_learnt_as_an_accelerometer_offset():
     """GPS altitude 5 m off (its correlated error), the barometer right: the barometer's offset
     takes the difference slowly, the altitude moving with it, and the vertical position follows
