@@ -33,7 +33,6 @@ rotation) are refused, naming the direction that is missing.
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 from pathlib import Path
 
@@ -45,10 +44,9 @@ from contracts import (
     Measurements,
     Truth,
     read_json_document,
-    write_atomically,
 )
 
-from .magcal import CalibrationError
+from .magcal import CalibrationError, field_array, save_document
 
 FORMAT = "imu_calibration"
 FORMAT_VERSION = 1
@@ -133,25 +131,24 @@ class ImuCalibration:
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the JSON file the estimator configuration loads (atomically)."""
-        text = (json.dumps(self.to_dict(), indent=2) + "\n").encode()
-        return write_atomically(path, lambda fh: fh.write(text))
+        return save_document(self.to_dict(), path)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> ImuCalibration:
         """Read a file ``save`` wrote; CalibrationError names the file and the field at fault."""
         path = Path(path)
         doc = read_json_document(path, FORMAT, "IMU calibration file", CalibrationError)
-        offset = _array(path, doc, "accel_offset_m_s2", (3,), "3 numbers (m/s^2)")
+        offset = field_array(path, doc, "accel_offset_m_s2", (3,), "3 numbers (m/s^2)")
         matrices = []
         for key in ("accel_matrix", "gyro_matrix"):
-            M = _array(path, doc, key, (3, 3), "a 3x3 matrix")
+            M = field_array(path, doc, key, (3, 3), "a 3x3 matrix")
             # a gain matrix is I plus a few per cent: anything far from it is not a calibration
             if not np.all(np.abs(M - np.eye(3)) < 0.5):
                 raise CalibrationError(f"{path}: {key} = {M.tolist()!r}: must be within 0.5 of the identity in every element")
             matrices.append(M)
-        coefficients = [_array(path, doc, key, (3,), "3 numbers (per K)")
+        coefficients = [field_array(path, doc, key, (3,), "3 numbers (per K)")
                         for key in ("accel_temp_coeff_m_s2_k", "gyro_temp_coeff_rad_s_k")]
-        reference = _array(path, doc, "temperature_ref_k", (), "a temperature in kelvin")
+        reference = field_array(path, doc, "temperature_ref_k", (), "a temperature in kelvin")
         if not reference > 0:
             raise CalibrationError(f"{path}: temperature_ref_k = {doc['temperature_ref_k']!r}: must be a temperature in kelvin (> 0)")
         q = doc.get("quality", {}) if isinstance(doc.get("quality"), dict) else {}
@@ -160,18 +157,6 @@ class ImuCalibration:
         except (TypeError, ValueError) as exc:
             raise CalibrationError(f"{path}: quality: {exc}") from None
         return cls(offset, *matrices, *coefficients, float(reference), *quality, str(doc.get("source", "")))
-
-
-def _array(path: Path, doc: dict, key: str, shape: tuple, what: str) -> np.ndarray:
-    if key not in doc:
-        raise CalibrationError(f"{path}: {key} is missing ({what})")
-    try:
-        value = np.asarray(doc[key], dtype=np.float64)
-    except (TypeError, ValueError):
-        value = None
-    if value is None or value.shape != shape or not np.all(np.isfinite(value)):
-        raise CalibrationError(f"{path}: {key} = {doc[key]!r}: must be {what}")
-    return value
 
 
 def _clipped(x: np.ndarray) -> np.ndarray:

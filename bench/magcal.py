@@ -98,19 +98,18 @@ class MagCalibration:
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the JSON file the estimator configuration loads (atomically)."""
-        text = (json.dumps(self.to_dict(), indent=2) + "\n").encode()
-        return write_atomically(path, lambda fh: fh.write(text))
+        return save_document(self.to_dict(), path)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> MagCalibration:
         """Read a file ``save`` wrote; CalibrationError names the file and the field at fault."""
         path = Path(path)
         doc = read_json_document(path, FORMAT, "calibration file", CalibrationError)
-        h = _field_array(path, doc, "hard_iron_uT", (3,), "3 numbers (uT)")
-        W = _field_array(path, doc, "soft_iron", (3, 3), "a 3x3 matrix")
+        h = field_array(path, doc, "hard_iron_uT", (3,), "3 numbers (uT)")
+        W = field_array(path, doc, "soft_iron", (3, 3), "a 3x3 matrix")
         if not np.linalg.det(W) > 0:
             raise CalibrationError(f"{path}: soft_iron: determinant {np.linalg.det(W):.3g}, a correction must have a positive one")
-        field = _field_array(path, doc, "field_uT", (), "a positive number (uT)")
+        field = field_array(path, doc, "field_uT", (), "a positive number (uT)")
         if not field > 0:
             raise CalibrationError(f"{path}: field_uT = {doc['field_uT']!r}: must be a positive number (uT)")
         q = doc.get("quality", {}) if isinstance(doc.get("quality"), dict) else {}
@@ -126,7 +125,15 @@ class MagCalibration:
         return config.with_mag_calibration(self.hard_iron_uT, self.soft_iron)
 
 
-def _field_array(path: Path, doc: dict, key: str, shape: tuple, what: str) -> np.ndarray:
+def save_document(doc: dict, path: str | os.PathLike) -> Path:
+    """A calibration file: the document as indented JSON, written atomically."""
+    text = (json.dumps(doc, indent=2) + "\n").encode()
+    return write_atomically(path, lambda fh: fh.write(text))
+
+
+def field_array(path: Path, doc: dict, key: str, shape: tuple, what: str) -> np.ndarray:
+    """A calibration file's numeric field of this shape; CalibrationError naming the file,
+    the field and its value otherwise."""
     if key not in doc:
         raise CalibrationError(f"{path}: {key} is missing ({what})")
     try:
