@@ -102,17 +102,6 @@ def _attitude_stats(errors: AttitudeErrors, select=slice(None), prefix: str = ""
     return values
 
 
-def _navigation_error_arrays(truth: Truth, estimate: Estimate) -> dict[str, np.ndarray]:
-    """The position and velocity errors, (N, 3) at the estimate's times, where the estimator
-    gives them and the truth knows them (a recording may not)."""
-    out = {}
-    for field in ("pos_ned_m", "vel_ned_m_s"):
-        est = getattr(estimate, field)
-        if est is not None and np.all(np.isfinite(getattr(truth, field))):
-            out[field] = est - truth.at(field, estimate.t_s)
-    return out
-
-
 def _navigation_stats(errors: dict[str, np.ndarray], t_s: np.ndarray, from_s: float = -np.inf, until_s: float = np.inf,
                       end_error: bool = False) -> dict[str, float]:
     """Horizontal and vertical RMS of those errors over ``from_s`` to ``until_s``: before its
@@ -130,12 +119,6 @@ def _navigation_stats(errors: dict[str, np.ndarray], t_s: np.ndarray, from_s: fl
         if end_error and name == "pos":
             out["pos_horizontal_error_end_m"] = float(np.sqrt(horizontal[-1]))
     return out
-
-
-def _navigation_errors(truth: Truth, estimate: Estimate, from_s: float = -np.inf, until_s: float = np.inf,
-                       end_error: bool = False) -> dict[str, float]:
-    """``_navigation_stats`` of one span."""
-    return _navigation_stats(_navigation_error_arrays(truth, estimate), estimate.t_s, from_s, until_s, end_error)
 
 
 def tail_mean(x: np.ndarray) -> np.ndarray:
@@ -194,7 +177,7 @@ def score(truth: Truth, measurements: Measurements, estimate: Estimate, errors: 
     values["convergence_time_s"] = convergence_time_s(errors)
     valid = reference_valid(truth, errors.t_s)
     first_fix_s = measurements.gps_available_t_s[0] if len(measurements.gps_available_t_s) else np.inf
-    navigation = _navigation_error_arrays(truth, estimate)  # once, for the run and each phase
+    navigation = truth.navigation_errors(estimate)  # once, for the run and each phase
     for phase in truth.meta.get("phases", []):
         # a recording's reference has gaps (occlusions): score only where it was measured
         inside = (errors.t_s >= phase["start_s"]) & (errors.t_s <= phase["end_s"]) & valid

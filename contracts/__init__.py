@@ -219,6 +219,17 @@ class Truth(_Contract):
             return values
         return np.stack([np.interp(t_s, self.t_s, c) for c in values.T], axis=1)
 
+    def navigation_errors(self, estimate: Estimate) -> dict[str, np.ndarray]:
+        """The estimate's position and velocity errors, (N, 3) at its times, by field name
+        (``pos_ned_m``, ``vel_ned_m_s``): for each the estimate gives and this truth knows (a
+        recording's may not)."""
+        out = {}
+        for field in ("pos_ned_m", "vel_ned_m_s"):
+            value = getattr(estimate, field)
+            if value is not None and np.all(np.isfinite(getattr(self, field))):
+                out[field] = value - self.at(field, estimate.t_s)
+        return out
+
 
 @dataclasses.dataclass(frozen=True)
 class Measurements(_Contract):

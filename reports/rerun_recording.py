@@ -221,14 +221,9 @@ def navigation_error_series(truth: Truth, est: Estimate) -> dict[str, np.ndarray
     """The horizontal and vertical error, (N, 2), of the estimated position (m) and velocity
     (m/s) against the truth at the estimate's times: for each the estimate gives and the truth
     knows (a recording's may not)."""
-    out = {}
-    for name, field in (("position", "pos_ned_m"), ("velocity", "vel_ned_m_s")):
-        value = getattr(est, field)
-        if value is None or not np.all(np.isfinite(getattr(truth, field))):
-            continue
-        err = value - truth.at(field, est.t_s)
-        out[name] = np.column_stack([np.hypot(err[:, 0], err[:, 1]), np.abs(err[:, 2])])
-    return out
+    names = {"pos_ned_m": "position", "vel_ned_m_s": "velocity"}
+    return {names[field]: np.column_stack([np.hypot(err[:, 0], err[:, 1]), np.abs(err[:, 2])])
+            for field, err in truth.navigation_errors(est).items()}
 
 
 def errors_deg(errors) -> np.ndarray:

@@ -52,7 +52,7 @@ def outage_phase(score_name: str) -> str | None:
 
 def outage_end_errors_m(values: dict[str, float]) -> dict[str, float]:
     """Each GPS outage phase's horizontal position error at its end, by phase name."""
-    return {outage_phase(k): values[k] for k in sorted(values) if outage_phase(k)}
+    return {phase: values[k] for k in sorted(values) if (phase := outage_phase(k))}
 
 
 def suite_markdown(rows: list[tuple[str, str, int, Scores]]) -> str:

@@ -620,10 +620,7 @@ static void adjust_accel_offset(dcm_state *state, const dcm_real delta_earth[3])
     dcm_real f2 = dcm_dot3(f, f);
     dcm_real along = f2 > TINY ? dcm_dot3(delta, f) / f2 : DCM_REAL(0);
     for (int j = 0; j < 3; j++) {
-        delta[j] = along * f[j];
-    }
-    for (int j = 0; j < 3; j++) {
-        dcm_real b = state->accel_offset_m_s2[j] + steady * delta[j];
+        dcm_real b = state->accel_offset_m_s2[j] + steady * (along * f[j]);
         state->accel_offset_m_s2[j] = b > limit ? limit : b < -limit ? -limit : b;
     }
 }

@@ -58,21 +58,21 @@ def _still_truth(n: int):
 
 def test_navigation_errors_are_horizontal_and_vertical_rms():
     """A constant 3-4-0 m position error is 5 m horizontal, 0 vertical; 2 m/s down is vertical."""
-    from bench.score import _navigation_errors
+    from bench.score import _navigation_stats
     from contracts import Estimate
 
     truth, t, z3, eye = _still_truth(50)
     n = len(t)
     est = Estimate(t_s=t, R_body_to_ned=eye, q_wxyz=np.tile([1.0, 0, 0, 0], (n, 1)), euler_rpy_rad=z3,
                    pos_ned_m=np.tile([3.0, 4.0, 0.0], (n, 1)), vel_ned_m_s=np.tile([0.0, 0.0, 2.0], (n, 1)))
-    v = _navigation_errors(truth, est)
+    v = _navigation_stats(truth.navigation_errors(est), est.t_s)
     assert v["pos_horizontal_rms_m"] == pytest.approx(5.0) and v["pos_vertical_rms_m"] == pytest.approx(0.0)
     assert v["vel_horizontal_rms_m_s"] == pytest.approx(0.0) and v["vel_vertical_rms_m_s"] == pytest.approx(2.0)
 
 
 def test_navigation_errors_start_at_the_first_fix():
     """Before the first GPS fix the estimate cannot know position: those samples are not scored."""
-    from bench.score import _navigation_errors
+    from bench.score import _navigation_stats
     from contracts import Estimate
 
     truth, t, z3, eye = _still_truth(50)
@@ -80,25 +80,25 @@ def test_navigation_errors_start_at_the_first_fix():
     pos = np.zeros((n, 3))
     pos[t < 1.0] = [100.0, 0.0, 0.0]  # nonsense before the fix at 1 s
     est = Estimate(t_s=t, R_body_to_ned=eye, q_wxyz=np.tile([1.0, 0, 0, 0], (n, 1)), euler_rpy_rad=z3, pos_ned_m=pos)
-    assert _navigation_errors(truth, est, from_s=1.0)["pos_horizontal_rms_m"] == pytest.approx(0.0)
-    assert _navigation_errors(truth, est)["pos_horizontal_rms_m"] > 10.0
+    assert _navigation_stats(truth.navigation_errors(est), est.t_s, from_s=1.0)["pos_horizontal_rms_m"] == pytest.approx(0.0)
+    assert _navigation_stats(truth.navigation_errors(est), est.t_s)["pos_horizontal_rms_m"] > 10.0
 
 
 def test_navigation_errors_over_a_span_and_at_its_end():
     """A position error growing as (t, 0, 0) m: over 2..4 s its horizontal RMS is
     sqrt(mean(t^2)) of the samples there and its end error 4 m, the last sample's."""
-    from bench.score import _navigation_errors
+    from bench.score import _navigation_stats
     from contracts import Estimate
 
     truth, t, z3, eye = _still_truth(60)
     n = len(t)
     pos = np.column_stack([t, np.zeros(n), np.zeros(n)])
     est = Estimate(t_s=t, R_body_to_ned=eye, q_wxyz=np.tile([1.0, 0, 0, 0], (n, 1)), euler_rpy_rad=z3, pos_ned_m=pos)
-    v = _navigation_errors(truth, est, from_s=2.0, until_s=4.0 + 1e-9, end_error=True)
+    v = _navigation_stats(truth.navigation_errors(est), est.t_s, from_s=2.0, until_s=4.0 + 1e-9, end_error=True)
     span = t[(t >= 2.0) & (t <= 4.0 + 1e-9)]
     assert v["pos_horizontal_rms_m"] == pytest.approx(np.sqrt(np.mean(span**2)))
     assert v["pos_horizontal_error_end_m"] == pytest.approx(4.0)
-    assert "pos_horizontal_error_end_m" not in _navigation_errors(truth, est), "only asked for per phase"
+    assert "pos_horizontal_error_end_m" not in _navigation_stats(truth.navigation_errors(est), est.t_s), "only asked for per phase"
 
 
 def test_learnt_offsets_are_scored_against_the_injected_ones():
