@@ -858,7 +858,12 @@ void dcm_update_gps(dcm_state *state, double t_avail_s, const dcm_real pos_ned_m
     double since_arrival = t_avail_s - state->last_gps_arrival_t_s;
     state->last_gps_arrival_t_s = t_avail_s;
     if (!state->have_nav) {
-        /* First fix: take position and velocity outright. */
+        /* First fix: take position and velocity outright. Without a barometer nothing was
+         * integrated before it, so GPS intervals begin after it. */
+        if (!state->have_baro) {
+            state->gps_fresh_after_s = state->last_imu_t_s;
+            state->gps_fresh_pending = true;
+        }
         reset_navigation(state, t_meas, dv, dp);
         state->have_nav = true;
         d->gps_resets++;
@@ -1199,7 +1204,7 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
     }
     dcm_real norm = dcm_norm3(down);
     d->accel_trust = DCM_REAL(0);
-    state->gravity_error_sin = DCM_REAL(0);
+    state->gravity_error_sin2 = DCM_REAL(0);
     state->gravity_error_cos = DCM_REAL(1);
     d->gravity_rejected = false;
     if (norm > TINY) {
@@ -1219,7 +1224,7 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
         }
         dcm_real glp_norm = dcm_norm3(glp);
         dcm_real error[3], error_e[2] = {0, 0}; /* error_e: the correction in earth axes (north, east) */
-        dcm_real sin_error, cos_error;
+        dcm_real sin2_error, cos_error; /* the sine squared: its root is wanted rarely */
         if (glp_norm > TINY) {
             dcm_real inv_g = DCM_REAL(1) / glp_norm;
             dcm_real ex = glp[1] * inv_g, ey = -glp[0] * inv_g;
@@ -1228,14 +1233,14 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
             for (int j = 0; j < 3; j++) {
                 error[j] = state->R[0][j] * ex + state->R[1][j] * ey;
             }
-            sin_error = dcm_sqrt(ex * ex + ey * ey);
+            sin2_error = ex * ex + ey * ey;
             cos_error = glp[2] * inv_g;
         } else {
             dcm_cross3(u, state->R[2], error);
-            sin_error = dcm_norm3(error);
+            sin2_error = dcm_dot3(error, error);
             cos_error = u_earth[2];
         }
-        state->gravity_error_sin = sin_error;
+        state->gravity_error_sin2 = sin2_error;
         state->gravity_error_cos = cos_error;
         /* Trust: by |a|, and, unless the accelerations are known or the accelerometer has been
          * shown to be gravity, less the faster the vehicle turns. Not in start-up: the rate is
@@ -1297,7 +1302,8 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
             bool finding_offset = d->in_startup && quiet && !d->gravity_recovering;
             if (integrate && (cos_error >= state->cos_gravity_reject ||
                               (finding_offset && cos_error > DCM_REAL(0) &&
-                               sin_error * s->gravity_kp_per_s * startup_now < DCM_REAL(1.5) * s->gyro_bias_limit_rad_s))) {
+                               dcm_sqrt(sin2_error) * s->gravity_kp_per_s * startup_now <
+                                   DCM_REAL(1.5) * s->gyro_bias_limit_rad_s))) {
                 /* Beyond integral_error_limit_rad (out of start-up and fast spin) the
                  * integrator holds: an offset being followed leaves offset / kp, a sudden
                  * sustained acceleration (a take-off run) a larger error. */
@@ -1315,7 +1321,11 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
         }
     }
     keep_orthonormal(state);
-    navigate(state, accel_m_s2, dt, t_s);
+    /* Velocity and position start with the first GPS fix or barometer sample: before, there is
+     * nothing they could be corrected towards. */
+    if (state->have_nav || state->have_baro) {
+        navigate(state, accel_m_s2, dt, t_s);
+    }
 }
 
 /* Trust in a magnetometer sample as a heading reference, from how its magnitude and vertical
@@ -1613,8 +1623,8 @@ void dcm_get_outputs(const dcm_state *state, dcm_real *R_body_to_ned, dcm_real q
 
 dcm_diagnostics dcm_get_diagnostics(const dcm_state *state)
 {
-    /* The error angles are kept as sine and cosine, rates and noise squared, and only turned
-     * into angles and magnitudes here. */
+    /* The error angles are kept as sine (gravity's squared) and cosine, rates and noise
+     * squared, and only turned into angles and magnitudes here. */
     dcm_diagnostics d = state->diag;
     d.mag_iron_pairs = state->mag_iron.pairs;
     d.mag_iron_rejected_pairs = state->mag_iron.rejected_pairs;
@@ -1622,7 +1632,7 @@ dcm_diagnostics dcm_get_diagnostics(const dcm_state *state)
     d.spin_rate_rad_s = dcm_sqrt(state->spin2_rad2_s2);
     d.turn_rate_rad_s = dcm_norm3(state->turn_rate_lp_rad_s);
     d.accel_noise_m_s2 = dcm_sqrt(state->accel_noise_lp_m2_s4);
-    d.gravity_error_rad = dcm_atan2(state->gravity_error_sin, state->gravity_error_cos);
+    d.gravity_error_rad = dcm_atan2(dcm_sqrt(state->gravity_error_sin2), state->gravity_error_cos);
     d.heading_error_rad = dcm_atan2(state->heading_error_sin, state->heading_error_cos);
     return d;
 }

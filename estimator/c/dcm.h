@@ -361,7 +361,7 @@ typedef struct {
     dcm_real cos_integral_limit;
     dcm_real cos_recovery_angle;
     dcm_real mag_disturbed_s;
-    dcm_real gravity_error_sin, gravity_error_cos; /* of the last errors, for the diagnostics */
+    dcm_real gravity_error_sin2, gravity_error_cos; /* of the last errors, for the diagnostics */
     dcm_real heading_error_sin, heading_error_cos;
     double last_imu_t_s;
     double last_mag_t_s;

@@ -107,7 +107,9 @@ def test_one_hz_receiver_with_jitter_feeds_tilt_every_fix():
 
     updates, rms_deg = fly()
     short_updates, short_rms_deg = fly(gps_max_interval_s=1.0)
-    intervals = int(np.sum(gps_t <= t[-1])) - 1  # of the fixes that arrive within the flight
+    # Of the fixes that arrive within the flight; the first starts velocity and position (no
+    # barometer here), so intervals begin with the second.
+    intervals = int(np.sum(gps_t <= t[-1])) - 2
     print(f"tilt updates {updates} of {intervals} intervals, turn inclination RMS {rms_deg:.3f} deg; "
           f"with a 1 s limit {short_updates}, {short_rms_deg:.3f} deg")
     assert updates == intervals

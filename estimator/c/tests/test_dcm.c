@@ -611,6 +611,34 @@ static void test_baro_altitude(void)
     CHECK(dcm_get_diagnostics(&st).baro_updates == 1201, "baro updates %u", (unsigned)dcm_get_diagnostics(&st).baro_updates);
 }
 
+/* Velocity and position are zero until aiding begins, whatever the accelerometer says: an
+ * unaided run has nothing to correct them towards. From the first barometer sample on, a
+ * specific force of 1 m/s^2 beyond gravity along the vertical integrates into velocity. */
+static void test_navigation_starts_with_aiding(void)
+{
+    dcm_state st;
+    dcm_init(&st, NULL);
+    dcm_real gyro[3] = {0, 0, 0}, f[3] = {0, 0, (dcm_real)(-G - 1.0)}, v[3], p[3];
+    int k = 0;
+    for (; k <= 100; k++) {
+        dcm_update_imu(&st, k * 0.01, gyro, f);
+    }
+    dcm_get_navigation(&st, v, p, NULL);
+    CHECK(v[0] == 0 && v[1] == 0 && v[2] == 0 && p[0] == 0 && p[1] == 0 && p[2] == 0,
+          "unaided navigation moved: v %g %g %g, p %g %g %g", (double)v[0], (double)v[1], (double)v[2], (double)p[0],
+          (double)p[1], (double)p[2]);
+    /* The first sample only anchors the barometer's offset: no correction follows. */
+    dcm_update_baro(&st, (k - 1) * 0.01, (dcm_real)101325.0);
+    for (int j = 0; j < 100; j++, k++) {
+        dcm_update_imu(&st, k * 0.01, gyro, f);
+    }
+    dcm_get_navigation(&st, v, NULL, NULL);
+    /* Level and still, so 100 steps of -1 m/s^2 x 0.01 s: -1 m/s up to the rounding of the
+     * sums, 1e-4 covering single precision's. */
+    CHECK(fabs((double)v[2] + 1.0) < 1e-4 && v[0] == 0 && v[1] == 0, "velocity after 1 s of aiding %g %g %g m/s",
+          (double)v[0], (double)v[1], (double)v[2]);
+}
+
 /* A reading distorted by hard iron h and soft iron W (m = W^-1 b + h) gives the true heading
  * once the settings carry the calibration: the first sample sets heading outright, so it is
  * right at once, to rounding of the 3x3 products; without it the same readings point more
@@ -854,6 +882,7 @@ int main(void)
     test_gps_jump_rejected();
     test_heading_from_gps_course();
     test_baro_altitude();
+    test_navigation_starts_with_aiding();
     test_mag_calibration_applied();
     test_lost_attitude_rejected_then_recovered();
     test_a_steady_turn_is_not_rest();
