@@ -307,7 +307,8 @@ def _parser() -> argparse.ArgumentParser:
     suite.add_argument("--no-recordings", action="store_true", help="scores only, no .rrd files (CI gates, large sweeps)")
     suite.add_argument("--sweep", action="append", metavar="NAME=START:STOP:N",
                        help="vary a DcmConfig field or a sensor figure (sensors.gyro.noise_density_rad_s_rt_hz) over a grid "
-                            "(repeatable: a full grid); log:START:STOP:N spaces it logarithmically")
+                            "(repeatable: a full grid); log:START:STOP:N spaces it logarithmically; "
+                            "sensors.calibration=none,rig and sensors.profile=consumer,tactical take names")
     suite.add_argument("--metric", default="total_rms_deg", help="score the sweep reports and minimises (default total_rms_deg)")
     suite.set_defaults(func=_cmd_suite)
     att = sub.add_parser("attribute", help="how much each sensor error source adds to each score")

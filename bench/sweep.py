@@ -3,7 +3,9 @@
 ``--sweep gravity_kp_per_s=0.05:1.0:20`` is 20 values of a DcmConfig field from 0.05 to 1.0
 (linear; ``log:`` before the range spaces them logarithmically); ``--sweep name=0.1,0.2,0.5``
 lists them. ``--sweep sensors.gyro.noise_density_rad_s_rt_hz=log:1e-5:1e-3:5`` varies a
-sensor figure instead (names in ``bench.sensor_variants``). Several sweeps make a full grid.
+sensor figure instead (names in ``bench.sensor_variants``), ``--sweep sensors.calibration=none,rig``
+or ``--sweep sensors.profile=consumer,tactical`` one that takes a name. Several sweeps make a
+full grid.
 
 Estimator settings are tuned: the best common setting is the one with the lowest mean of the
 chosen score over every scenario, seed and sensor point - one parameter set for every trial,
@@ -27,7 +29,18 @@ from sensors.settings import SensorSettings
 
 from .baseline import collect_results
 from .scenario import Scenario
-from .sensor_variants import PREFIX, Point, check_name, point_label, variant, variant_name, with_figure
+from .sensor_variants import (
+    PREFIX,
+    Point,
+    Value,
+    check_name,
+    choices,
+    format_value,
+    point_label,
+    variant,
+    variant_name,
+    with_figure,
+)
 
 
 class SweepError(ValueError):
@@ -49,8 +62,8 @@ def _values(spec: str) -> list[float]:
     return [float(v) for v in spec.split(",")]
 
 
-def parse_sweep(text: str) -> tuple[str, list[float]]:
-    """NAME and its values, rounded to the 6 digits the results folders show."""
+def parse_sweep(text: str) -> tuple[str, list[Value]]:
+    """NAME and its values, numbers rounded to the 6 digits the results folders show."""
     name, sep, spec = text.partition("=")
     if not sep or not name:
         raise SweepError(f"--sweep {text!r}: expected NAME=START:STOP:N or NAME=V1,V2,..., NAME a DcmConfig field or sensors.KIND.FIELD")
@@ -61,6 +74,13 @@ def parse_sweep(text: str) -> tuple[str, list[float]]:
             raise SweepError(f"--sweep {text!r}: {exc}") from None
     elif name not in _dcm_fields():
         raise SweepError(f"--sweep {text!r}: {name} is not a DcmConfig field ({', '.join(_dcm_fields())}) nor a sensor figure sensors.KIND.FIELD")
+    options = choices(name) if name.startswith(PREFIX) else None
+    if options is not None:
+        names = spec.split(",")
+        for v in names:
+            if v not in options:
+                raise SweepError(f"--sweep {text!r}: {name} = {v!r}: must be one of {', '.join(options)}")
+        return name, names
     try:
         values = [float(f"{v:.6g}") for v in _values(spec)]
     except ValueError as exc:
@@ -104,7 +124,7 @@ class Grid:
         return tuple(spec for _, spec in self.estimators)
 
 
-def make_grid(sweeps: list[tuple[str, list[float]]], estimators: tuple[str, ...], scenarios: Iterable[Scenario]) -> Grid:
+def make_grid(sweeps: list[tuple[str, list[Value]]], estimators: tuple[str, ...], scenarios: Iterable[Scenario]) -> Grid:
     """The grid, every sensor point checked against every scenario before anything flies."""
     tuned = [(n, v) for n, v in sweeps if not n.startswith(PREFIX)]
     figures = [(n, v) for n, v in sweeps if n.startswith(PREFIX)]
@@ -131,7 +151,7 @@ class SweepReport:
     metric: str
     tuned: list[str]
     figures: list[str]
-    points: list[dict[str, float]]  # every grid point: estimator settings and sensor figures
+    points: list[dict[str, Value]]  # every grid point: estimator settings and sensor figures
     per_scenario: dict[str, list[float]]  # scenario (as written) -> mean over seeds, per point
     common: list[float]  # mean over scenarios, per point
 
@@ -169,8 +189,8 @@ def report(results: Path, grid: Grid, scenarios: list[str], metric: str) -> Swee
     return SweepReport(metric, grid.tuned, grid.figures, points, per, common)
 
 
-def _setting(point: dict[str, float]) -> str:
-    return ", ".join(f"{k} = {v:.6g}" for k, v in point.items())
+def _setting(point: dict[str, Value]) -> str:
+    return ", ".join(f"{k} = {format_value(v)}" for k, v in point.items())
 
 
 def format_report(rep: SweepReport) -> str:
@@ -181,7 +201,7 @@ def format_report(rep: SweepReport) -> str:
     lines.append("  ".join(f"{n:>{width[n]}}" for n in names) + f"  {'all':>10}  " + "  ".join(f"{s[:14]:>14}" for s in rep.per_scenario))
     for i, point in enumerate(rep.points):
         mark = "  <- best" if best and all(point[k] == v for k, v in best[0].items()) else ""
-        cells = "  ".join(f"{point[n]:>{width[n]}.6g}" for n in names)
+        cells = "  ".join(f"{format_value(point[n]):>{width[n]}}" for n in names)
         per = "  ".join(f"{rep.per_scenario[s][i]:>14.3f}" for s in rep.per_scenario)
         lines.append(f"{cells}  {rep.common[i]:>10.3f}  {per}{mark}")
     if best:
@@ -194,14 +214,16 @@ def format_report(rep: SweepReport) -> str:
     for name in rep.figures:
         idx = rep.curve(name)
         lo, hi = rep.points[idx[0]][name], rep.points[idx[-1]][name]
-        lines.append(f"{rep.metric} from {name} = {lo:.6g} to {hi:.6g}:")
+        lines.append(f"{rep.metric} from {name} = {format_value(lo)} to {format_value(hi)}:")
         for s, values in rep.per_scenario.items():
             lines.append(f"  {s}: {values[idx[0]]:.3f} -> {values[idx[-1]]:.3f}")
     return "\n".join(lines)
 
 
-def _geometric(x: list[float]) -> bool:
-    """Values spaced by a constant ratio (a log: sweep), drawn on a log axis."""
+def _geometric(x: list[Value]) -> bool:
+    """Numbers spaced by a constant ratio (a log: sweep), drawn on a log axis."""
+    if any(isinstance(v, str) for v in x):
+        return False
     return len(x) > 2 and min(x) > 0 and bool(np.allclose(np.diff(np.log(x)), math.log(x[1] / x[0]), rtol=1e-3))
 
 
@@ -219,9 +241,11 @@ def plot(rep: SweepReport, out_dir: Path) -> list[Path]:
         idx = rep.curve(name)
         x = [rep.points[i][name] for i in idx]
         figure = name in rep.figures  # its finding is each scenario's curve, not their mean's minimum
+        named = any(isinstance(v, str) for v in x)  # categories: dotted, nothing lies between them
         fig, ax = plt.subplots(figsize=(7, 4.2), dpi=100)
         for scenario, values in rep.per_scenario.items():
-            ax.plot(x, [values[i] for i in idx], **({"lw": 1.8, "marker": "o"} if figure else {"lw": 1, "alpha": 0.6}), label=scenario)
+            style = {"lw": 1.8, "marker": "o", "ls": ":" if named else "-"} if figure else {"lw": 1, "alpha": 0.6}
+            ax.plot(x, [values[i] for i in idx], **style, label=scenario)
         ax.plot(x, [rep.common[i] for i in idx], "k--" if figure else "k-o", lw=1.5 if figure else 2.5, label="mean (all scenarios)")
         if best and name in best[0]:
             ax.axvline(best[0][name], color="k", ls=":", lw=1)

@@ -77,6 +77,33 @@ def test_a_mixed_sweep_tunes_the_estimator_at_each_sensor_setting(tmp_path, caps
     assert {p.name for p in out.glob("sweep-*.png")} == {"sweep-gravity_kp_per_s.png", f"sweep-{NOISE}.png"}
 
 
+def test_a_calibration_sweep_shows_what_the_rig_buys_on_a_consumer_unit(tmp_path, capsys):
+    """The same consumer unit raw and calibrated on the rig (a real MuJoCo rig run per seed):
+    its accelerometer's offset and cross-axis error tilt the sensed vertical by degrees, which
+    the calibration takes out."""
+    out = tmp_path / "out"
+    code = main(["suite", _short_ideal(tmp_path, 'profile = "consumer"'), "--seeds", "2", "--sweep",
+                 "sensors.calibration=none,rig", "--metric", "inclination_rms_deg", "--out", str(out),
+                 "--cache-dir", str(tmp_path / "cache"), "--workers", "1", "--no-recordings"])
+    assert code == 0
+    text = capsys.readouterr().out
+    raw, rig = (_mean_score(out, f"short-ideal@sensors.calibration={c}", "inclination_rms_deg") for c in ("none", "rig"))
+    # Raw, the levelled start alone is off by the offset and cross-axis tilt (seeds 3 and 4:
+    # 1-3 deg); calibrated, the rig's residuals leave a tenth of that. Half is a wide margin.
+    assert rig < 0.5 * raw
+    assert "inclination_rms_deg from sensors.calibration = none to rig:" in text
+    assert f"  short-ideal: {raw:.3f} -> {rig:.3f}" in text
+    assert (out / "sweep-sensors.calibration.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_named_figures_take_only_their_names():
+    assert parse_sweep("sensors.profile=consumer,tactical") == ("sensors.profile", ["consumer", "tactical"])
+    with pytest.raises(SweepError, match="sensors.calibration = 'factory': must be one of none, rig"):
+        parse_sweep("sensors.calibration=none,factory")
+    with pytest.raises(SweepError, match="sensors.profile = '0:1:3': must be one of consumer, "):
+        parse_sweep("sensors.profile=0:1:3")
+
+
 @pytest.mark.parametrize("bad, said", [
     ("sensors.gyro.noise=1e-4:1e-3:3", "no such sensor figure; sensors.gyro.FIELD takes: range_rad_s"),
     ("sensors.imu.noise_density_rad_s_rt_hz=1e-4,1e-3", "not a sensor figure"),
