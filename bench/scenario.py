@@ -323,7 +323,7 @@ def _format_loc(loc: tuple) -> str:
     out = ""
     for part in loc:
         out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
-    return out or "(top level)"
+    return out
 
 
 def _lookup(doc: dict, loc: tuple):
@@ -359,14 +359,18 @@ def parse_scenario(text: str, source: str) -> Scenario:
         lines = []
         for err in exc.errors():
             loc = _clean_loc(tuple(err["loc"]))
+            value = _lookup(doc, loc)
             if err["type"] == "missing":
-                shown = "missing"
+                shown = " (missing)"
             elif err["type"] == "union_tag_invalid":
-                shown = f"do = {_lookup(doc, loc + ('do',))!r}"
+                shown = f" (do = {_lookup(doc, loc + ('do',))!r})"
+            elif isinstance(value, dict):
+                shown = ""  # a check across a table's fields: its message names them and their values
             else:
-                shown = f"value {_lookup(doc, loc)!r}"
+                shown = f" (value {value!r})"
             msg = err["msg"].removeprefix("Value error, ")
-            lines.append(f"{source}: {_format_loc(loc)}: {msg} ({shown})")
+            where = f"{_format_loc(loc)}: " if loc else ""
+            lines.append(f"{source}: {where}{msg}{shown}")
         raise ScenarioError("\n".join(lines)) from None
 
 

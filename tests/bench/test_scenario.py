@@ -97,6 +97,11 @@ def test_malformed_files_name_what_is_wrong(change, expected):
     assert expected in _errors(text)
 
 
+def test_a_check_across_the_file_names_its_fields_not_the_whole_document():
+    text = GOOD + '\n[[timeline]]\nt_s = 45\ndo = "wings_level"\n'
+    assert _errors(text).strip() == "bad.toml: timeline[0].t_s = 45.0 is not before meta.duration_s = 30.0"
+
+
 def test_phase_gates_flatten_to_score_names():
     text = GOOD + '[[timeline]]\nt_s = 5\ndo = "wings_level"\nphase = "level"\n[gates]\ntotal_rms_deg = 4\n[gates.phases.level]\ninclination_max_deg = 2\n'
     s = parse_scenario(text, "ok.toml")
