@@ -48,10 +48,12 @@ class DcmEstimator:
 
     @property
     def vel_ned_m_s(self) -> np.ndarray:
+        """Velocity, NED; zero until the first GPS fix or barometer sample."""
         return np.array(self._core.navigation()[0:3])
 
     @property
     def pos_ned_m(self) -> np.ndarray:
+        """Position, NED from where the first fix puts it; zero until a GPS fix or barometer sample."""
         return np.array(self._core.navigation()[3:6])
 
     @property
