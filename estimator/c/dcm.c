@@ -217,6 +217,14 @@ bool dcm_init(dcm_state *state, const dcm_settings *settings)
     return valid;
 }
 
+/* An earth-axes vector in body axes: R^T v. */
+static void to_body(const dcm_state *state, const dcm_real v_earth[3], dcm_real v_body[3])
+{
+    for (int j = 0; j < 3; j++) {
+        v_body[j] = state->R[0][j] * v_earth[0] + state->R[1][j] * v_earth[1] + state->R[2][j] * v_earth[2];
+    }
+}
+
 static bool within(const dcm_real v[3], dcm_real limit)
 {
     return dcm_fabs(v[0]) <= limit && dcm_fabs(v[1]) <= limit && dcm_fabs(v[2]) <= limit;
@@ -613,9 +621,7 @@ static void adjust_accel_offset(dcm_state *state, const dcm_real delta_earth[3])
     dcm_real steady = accel_trust_dev(s, dcm_fabs(state->accel_norm_lp_m_s2 - state->accel_norm_ref_m_s2)) / turn_divisor(state);
     dcm_real limit = s->accel_offset_limit_m_s2;
     dcm_real delta[3];
-    for (int j = 0; j < 3; j++) {
-        delta[j] = state->R[0][j] * delta_earth[0] + state->R[1][j] * delta_earth[1] + state->R[2][j] * delta_earth[2];
-    }
+    to_body(state, delta_earth, delta);
     const dcm_real *f = state->accel_lp_m_s2; /* the specific force, low-passed, body axes */
     dcm_real f2 = dcm_dot3(f, f);
     dcm_real along = f2 > TINY ? dcm_dot3(delta, f) / f2 : DCM_REAL(0);
@@ -1190,9 +1196,10 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
      * component about r, so it never moves heading. */
     dcm_real down[3] = {-accel_m_s2[0], -accel_m_s2[1], -accel_m_s2[2]};
     if (state->have_accel_ned) {
+        dcm_real known[3];
+        to_body(state, state->accel_ned_m_s2, known);
         for (int j = 0; j < 3; j++) {
-            down[j] += state->R[0][j] * state->accel_ned_m_s2[0] + state->R[1][j] * state->accel_ned_m_s2[1] +
-                       state->R[2][j] * state->accel_ned_m_s2[2];
+            down[j] += known[j];
         }
     }
     if (state->have_forward_speed && !d->in_startup) {
@@ -1518,8 +1525,8 @@ void dcm_update_mag(dcm_state *state, double t_s, const dcm_real mag_raw_uT[3])
         }
     }
     dcm_real error_body[3];
+    to_body(state, c_earth, error_body);
     for (int j = 0; j < 3; j++) {
-        error_body[j] = state->R[0][j] * c_earth[0] + state->R[1][j] * c_earth[1] + state->R[2][j] * c_earth[2];
         state->pending_correction_rad[j] += step * error_body[j];
     }
     /* The same error expressed in body axes feeds the integrator, unless
