@@ -79,31 +79,28 @@ class ImuCalibration:
     n_samples: int
     source: str = ""
 
-    def temperature_terms(self, meas: Measurements) -> tuple[np.ndarray, np.ndarray] | None:
+    def temperature_terms(self, meas: Measurements) -> tuple[np.ndarray, np.ndarray]:
         """The accelerometer's and the gyro's temperature-driven offsets per IMU sample, (N, 3)
-        each; None where the recording has no usable IMU temperature."""
+        each; zeros, (3,), where the recording has no usable IMU temperature (nothing taken)."""
         temperature = meas.imu_temperature_k
         if temperature is None or not len(temperature) or not np.all(np.isfinite(temperature)):
-            return None
+            return np.zeros(3), np.zeros(3)
         temperature = np.asarray(temperature, dtype=np.float64)[:, None]
         return ((temperature - self.temperature_ref_k) * self.accel_temp_coeff_m_s2_k,
                 (temperature - temperature[0]) * self.gyro_temp_coeff_rad_s_k)
 
     def apply(self, meas: Measurements) -> Measurements:
         """The readings the estimator is given: accelerometer and gyro corrected."""
-        accel = np.asarray(meas.accel_m_s2, dtype=np.float64) - self.accel_offset_m_s2
-        gyro = np.asarray(meas.gyro_rad_s, dtype=np.float64)
-        terms = self.temperature_terms(meas)
-        if terms is not None:
-            accel, gyro = accel - terms[0], gyro - terms[1]
+        accel_taken, gyro_taken = self.temperature_terms(meas)
+        accel = np.asarray(meas.accel_m_s2, dtype=np.float64) - self.accel_offset_m_s2 - accel_taken
+        gyro = np.asarray(meas.gyro_rad_s, dtype=np.float64) - gyro_taken
         return dataclasses.replace(meas, accel_m_s2=accel @ self.accel_matrix.T, gyro_rad_s=gyro @ self.gyro_matrix.T)
 
     def raw_offsets(self, est: Estimate, meas: Measurements) -> Estimate:
         """The Estimate of ``apply(meas)`` with its offsets as the raw sensor's: what the
         estimator learnt turned back through the gain matrices, plus what the calibration
         took away, so that they score against the sensor's injected offsets."""
-        terms = self.temperature_terms(meas)
-        accel_taken, gyro_taken = terms if terms is not None else (np.zeros(3), np.zeros(3))
+        accel_taken, gyro_taken = self.temperature_terms(meas)
         changes = {}
         if est.accel_offset_m_s2 is not None:
             learnt = est.accel_offset_m_s2 @ np.linalg.inv(self.accel_matrix).T

@@ -56,8 +56,7 @@ def calibrated(meas: Measurements, mag: MagCalibration, imu: imucal.ImuCalibrati
     calibration left them: offsets through the corrections, gain matrices multiplied by them."""
     out = imu.apply(meas)
     W, Ma, Mg = mag.soft_iron, imu.accel_matrix, imu.gyro_matrix
-    terms = imu.temperature_terms(meas)
-    accel_taken, gyro_taken = terms if terms is not None else (np.zeros(3), np.zeros(3))
+    accel_taken, gyro_taken = imu.temperature_terms(meas)
     changes = {
         "mag_uT": mag.apply(meas.mag_uT),
         "injected_accel_bias_m_s2": (meas.injected_accel_bias_m_s2 - imu.accel_offset_m_s2 - accel_taken) @ Ma.T,
