@@ -46,7 +46,7 @@ from contracts import (
     read_json_document,
 )
 
-from .magcal import CalibrationError, field_array, save_document
+from .magcal import CalibrationError, field_array, quality_figures, save_document
 
 FORMAT = "imu_calibration"
 FORMAT_VERSION = 1
@@ -148,11 +148,8 @@ class ImuCalibration:
         reference = field_array(path, doc, "temperature_ref_k", (), "a temperature in kelvin")
         if not reference > 0:
             raise CalibrationError(f"{path}: temperature_ref_k = {doc['temperature_ref_k']!r}: must be a temperature in kelvin (> 0)")
-        q = doc.get("quality", {}) if isinstance(doc.get("quality"), dict) else {}
-        try:  # for reading only: a file without them still loads
-            quality = (float(q.get("accel_rms_m_s2", np.nan)), float(q.get("gyro_rms_rad_s", np.nan)), int(q.get("n_samples", 0)))
-        except (TypeError, ValueError) as exc:
-            raise CalibrationError(f"{path}: quality: {exc}") from None
+        quality = quality_figures(path, doc, (("accel_rms_m_s2", float, np.nan), ("gyro_rms_rad_s", float, np.nan),
+                                              ("n_samples", int, 0)))
         return cls(offset, *matrices, *coefficients, float(reference), *quality, str(doc.get("source", "")))
 
 

@@ -112,13 +112,10 @@ class MagCalibration:
         field = field_array(path, doc, "field_uT", (), "a positive number (uT)")
         if not field > 0:
             raise CalibrationError(f"{path}: field_uT = {doc['field_uT']!r}: must be a positive number (uT)")
-        q = doc.get("quality", {}) if isinstance(doc.get("quality"), dict) else {}
-        try:  # the quality figures are for reading only: a file without them still loads
-            quality = (float(q.get("rms_uT", math.nan)), float(q.get("coverage", math.nan)),
-                       float(q.get("condition_number", math.nan)), int(q.get("n_samples", 0)))
-        except (TypeError, ValueError) as exc:
-            raise CalibrationError(f"{path}: quality: {exc}") from None
-        return cls(h, W, float(field), *quality, bool(q.get("refined", False)), str(doc.get("source", "")))
+        quality = quality_figures(path, doc, (("rms_uT", float, math.nan), ("coverage", float, math.nan),
+                                              ("condition_number", float, math.nan), ("n_samples", int, 0),
+                                              ("refined", bool, False)))
+        return cls(h, W, float(field), *quality, str(doc.get("source", "")))
 
     def configure(self, config: DcmConfig) -> DcmConfig:
         """``config`` set to apply this calibration to every reading before anything else."""
@@ -129,6 +126,17 @@ def save_document(doc: dict, path: str | os.PathLike) -> Path:
     """A calibration file: the document as indented JSON, written atomically."""
     text = (json.dumps(doc, indent=2) + "\n").encode()
     return write_atomically(path, lambda fh: fh.write(text))
+
+
+def quality_figures(path: Path, doc: dict, figures: tuple[tuple[str, type, object], ...]) -> tuple:
+    """A calibration file's quality figures, (name, type, default where absent) each: they are
+    for reading only, so a file without them still loads; CalibrationError naming the file
+    when one is not of its type."""
+    q = doc.get("quality", {}) if isinstance(doc.get("quality"), dict) else {}
+    try:
+        return tuple(kind(q.get(name, default)) for name, kind, default in figures)
+    except (TypeError, ValueError) as exc:
+        raise CalibrationError(f"{path}: quality: {exc}") from None
 
 
 def field_array(path: Path, doc: dict, key: str, shape: tuple, what: str) -> np.ndarray:
