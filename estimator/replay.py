@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import mmap
+
 import numpy as np
 
 from contracts import Estimate
@@ -51,6 +53,24 @@ def sensor_to_body(axes) -> np.ndarray:
     if not (np.allclose(A @ A.T, np.eye(3), atol=1e-9) and np.linalg.det(A) > 0):
         raise ValueError(f"axes {axes!r} are not a right-handed rotation")
     return A
+
+
+# numpy asks the kernel for transparent huge pages from this size on (its allocator's rule).
+_HUGE_PAGE_BYTES = 1 << 22
+
+
+def _output(shape: tuple[int, ...]) -> np.ndarray:
+    """A float64 array for the replay to fill. Below 4 MiB as numpy gives it; from there, on
+    POSIX, in private anonymous memory of its own on plain pages: numpy would ask for huge
+    pages, and the first touch of huge pages new to the process can be slow (on a 2-core
+    virtual machine, ``benchmarks/estimator_vs_vqf.py``: a process's first replay of 2 million
+    samples took 1.5 s on them and 0.5 s on plain pages, a repeat 0.4 s on huge pages). A long
+    log is usually replayed once."""
+    count = int(np.prod(shape))
+    if 8 * count < _HUGE_PAGE_BYTES or not hasattr(mmap, "MAP_PRIVATE"):
+        return np.empty(shape)
+    memory = mmap.mmap(-1, 8 * count, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    return np.frombuffer(memory, dtype=np.float64, count=count).reshape(shape)
 
 
 def _same_length(names: tuple[str, ...], arrays: tuple[np.ndarray, ...]) -> None:
@@ -131,14 +151,16 @@ def replay(
             mag = np.ascontiguousarray(mag @ A.T)
 
     n = len(imu_t)
-    out_R = np.empty((n, 3, 3))
-    out_q = np.empty((n, 4))
-    out_euler = np.empty((n, 3))
-    out_bias = np.empty((n, 3))
-    out_trace = np.empty((n, len(_ALL_TRACE_NAMES))) if _trace else None
-    out_vel = np.empty((n, 3)) if aided else None
-    out_pos = np.empty((n, 3)) if aided else None
-    out_accel_offset = np.empty((n, 3)) if aided else None
+    out_R = _output((n, 3, 3))
+    out_q = _output((n, 4))
+    out_euler = _output((n, 3))
+    out_bias = _output((n, 3))
+    out_trace = _output((n, len(_ALL_TRACE_NAMES))) if _trace else None
+    out_vel = _output((n, 3)) if aided else None
+    out_pos = _output((n, 3)) if aided else None
+    out_accel_offset = _output((n, 3)) if aided else None
+    t_s = _output((n,))
+    t_s[:] = imu_t
     diagnostics = core.replay(
         config.as_dict(), imu_t, gyro, accel, mag_t, mag, out_R, out_q, out_euler, out_bias, out_trace,
         gps_t, gps_pos, gps_vel, baro_t, baro_p, out_vel, out_pos, out_accel_offset,
@@ -147,7 +169,7 @@ def replay(
     mag_offset = list(diagnostics["mag_offset_uT"]) if mag is not None else None
     mag_soft_iron = np.reshape(diagnostics["mag_soft_iron"], (3, 3)).tolist() if mag is not None else None
     estimate = Estimate(
-        t_s=imu_t.copy(),
+        t_s=t_s,
         R_body_to_ned=out_R,
         q_wxyz=out_q,
         euler_rpy_rad=out_euler,
