@@ -14,12 +14,19 @@ each and the ratios, on two data sets of about two million IMU samples:
    and track carried on from the last, as ``bench run`` passes them to the DCM. VQF gets the
    magnetometer sample-and-held at the IMU's times, as the bench feeds it.
 
+Then the first call of each in a fresh process: what a user replaying one log pays, with
+output memory the process has never touched (on this machine's virtual memory that first
+touch costs the two alike and about halves both rates).
+
 Run: .venv/bin/python benchmarks/estimator_vs_vqf.py [--samples 2000000] [--repeat 3] [--cache-dir build/cache]
 """
 
 from __future__ import annotations
 
 import argparse
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -91,12 +98,40 @@ def _print(timings: dict[str, float], n: int, ours: str, refs: tuple[str, ...]) 
         print(f"ratio {ours} / {ref}: {timings[ref] / timings[ours]:.1f}x")
 
 
+def _first_call_s(name: str, n: int) -> float:
+    """Wall time (s) of one call, the first of its process, of the DCM's 9-axis replay
+    (``dcm``) or ``VQF.updateBatch`` (``vqf``) on the first data set."""
+    from vqf import VQF
+
+    gyr, acc, mag, rate, _ = _data(n)
+    t_s = np.arange(len(gyr)) / rate
+    call = {"dcm": lambda: estimator.replay(t_s, gyr, acc, mag_t_s=t_s, mag_uT=mag),
+            "vqf": lambda: VQF(1.0 / rate).updateBatch(gyr, acc, mag)}[name]
+    t0 = time.perf_counter()
+    call()
+    return time.perf_counter() - t0
+
+
+def _first_calls(n: int) -> dict[str, float]:
+    """Each candidate's first call, each in a process of its own."""
+    seconds = {}
+    for name, label in (("dcm", "estimator.replay, 9-axis, double"), ("vqf", "vqf VQF.updateBatch, 9-axis")):
+        out = subprocess.run([sys.executable, __file__, "--samples", str(n), "--first-call", name],
+                             check=True, capture_output=True, text=True).stdout
+        seconds[label] = float(out.split()[-1])
+    return seconds
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=2_000_000)
     parser.add_argument("--repeat", type=int, default=3, help="runs of each; the fastest counts")
     parser.add_argument("--cache-dir", type=Path, default=Path("build/cache"), help="where the scenario's flight is cached")
+    parser.add_argument("--first-call", choices=("dcm", "vqf"), help=argparse.SUPPRESS)  # one cold call, for _first_calls
     args = parser.parse_args()
+    if args.first_call:
+        print(_first_call_s(args.first_call, args.samples))
+        return
 
     from vqf import VQF, offlineVQF
 
@@ -159,6 +194,9 @@ def main() -> None:
     }
     _print(bench_timings, len(imu_t), "estimator.replay, bench streams, GPS+baro",
            ("vqf VQF.updateBatch, bench streams, 9-axis",))
+
+    print(f"\n{n} samples as above, the first call of each in a fresh process")
+    _print(_first_calls(args.samples), n, "estimator.replay, 9-axis, double", ("vqf VQF.updateBatch, 9-axis",))
 
 if __name__ == "__main__":
     main()
