@@ -14,9 +14,8 @@ each and the ratios, on two data sets of about two million IMU samples:
    and track carried on from the last, as ``bench run`` passes them to the DCM. VQF gets the
    magnetometer sample-and-held at the IMU's times, as the bench feeds it.
 
-Then the first call of each in a fresh process: what a user replaying one log pays, with
-output memory the process has never touched (on this machine's virtual memory that first
-touch costs the two alike and about halves both rates).
+Then the first call of the DCM's 9-axis replay and of ``VQF.updateBatch``, each in a fresh
+process: what a user replaying one log pays, in output memory the process has never touched.
 
 Run: .venv/bin/python benchmarks/estimator_vs_vqf.py [--samples 2000000] [--repeat 3] [--cache-dir build/cache]
 """

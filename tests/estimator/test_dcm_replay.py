@@ -73,6 +73,26 @@ def test_outputs_are_consistent_rotations(precision):
     assert np.abs(R_euler - R).max() < tol
 
 
+def test_a_long_replay_fills_its_own_output_memory_as_a_short_one_does():
+    # 100,000 samples: every output array but the time is 4 MiB or more, the size from which
+    # replay maps memory of its own for it. Spinning about the vertical at rest, gravity sees
+    # no error, so the heading follows the gyro exactly: yaw = rate x t, rounding only.
+    n, rate_hz = 100_000, 1000.0
+    t = np.arange(n) / rate_hz
+    omega = np.array([0.0, 0.0, 0.5])
+    R_true = constant_rate(np.eye(3), omega, t)
+    est = estimator.replay(t, np.tile(omega, (n, 1)), at_rest_accel(R_true))
+    assert est.R_body_to_ned.nbytes >= 1 << 22 and est.R_body_to_ned.flags.writeable
+    # 1e5 exact rotations, each off by a few EPS: 1e5 x 10 EPS (2e-10 rad) bounds the sum.
+    assert angle_error_rad(est.R_body_to_ned, R_true).max() < n * 10 * EPS["double"]
+    expected_yaw = np.angle(np.exp(1j * omega[2] * t))
+    assert np.abs(est.euler_rpy_rad[:, 2] - expected_yaw).max() < n * 10 * EPS["double"]
+    assert np.array_equal(est.t_s, t)
+    # The first 1000 rows are those of a replay short enough for numpy's own arrays.
+    short = estimator.replay(t[:1000], np.tile(omega, (1000, 1)), at_rest_accel(R_true[:1000]))
+    np.testing.assert_array_equal(est.q_wxyz[:1000], short.q_wxyz)
+    np.testing.assert_array_equal(est.R_body_to_ned[:1000], short.R_body_to_ned)
+
 def test_level_at_rest_holds_attitude(precision):
     R_true = euler(20, -10, 0)
     t, R, accel = _at_rest(R_true, 6000, 100.0)
