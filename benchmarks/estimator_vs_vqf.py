@@ -197,5 +197,6 @@ def main() -> None:
     print(f"\n{n} samples as above, the first call of each in a fresh process")
     _print(_first_calls(args.samples), n, "estimator.replay, 9-axis, double", ("vqf VQF.updateBatch, 9-axis",))
 
+
 if __name__ == "__main__":
     main()
