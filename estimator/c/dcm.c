@@ -643,8 +643,9 @@ static bool heading_unknown(const dcm_state *state)
  * about 0.07 m/s^2 after that low-pass, a take-off run 1-3 m/s^2. */
 #define SUSTAINED_ACCEL_M_S2 DCM_REAL(0.35)
 
-/* After the attitude was set outright: GPS intervals start again after this instant (what
- * was integrated before compares with no fix), and the low-passed GPS error is forgotten. */
+/* After the attitude was set outright, or at a first fix with nothing integrated before it:
+ * GPS intervals start again after this instant (what was integrated before compares with no
+ * fix), and the low-passed GPS error is forgotten. */
 static void restart_gps_intervals(dcm_state *state)
 {
     forget_gps_error(state);
@@ -867,8 +868,7 @@ void dcm_update_gps(dcm_state *state, double t_avail_s, const dcm_real pos_ned_m
         /* First fix: take position and velocity outright. Without a barometer nothing was
          * integrated before it, so GPS intervals begin after it. */
         if (!state->have_baro) {
-            state->gps_fresh_after_s = state->last_imu_t_s;
-            state->gps_fresh_pending = true;
+            restart_gps_intervals(state);
         }
         reset_navigation(state, t_meas, dv, dp);
         state->have_nav = true;
@@ -994,8 +994,8 @@ accepted:
             dcm_real k = T > DCM_REAL(0) ? T / s->baro_offset_time_s : DCM_REAL(0);
             dcm_real step = (k > DCM_REAL(1) ? DCM_REAL(1) : k) * (off - state->baro_offset_m);
             state->baro_offset_m += step;
-            dcm_real none[3] = {0, 0, 0}, dp[3] = {0, 0, step};
-            shift_navigation(state, none, dp);
+            dcm_real none[3] = {0, 0, 0}, lift[3] = {0, 0, step};
+            shift_navigation(state, none, lift);
         }
     }
     state->last_gps_t_s = t_meas;
@@ -1357,7 +1357,7 @@ static dcm_real mag_trust(dcm_state *state, dcm_real norm_uT, dcm_real down_uT, 
     dcm_real deviation = dcm_fabs(norm_uT - ref_norm);
     dcm_real dip_deviation = dcm_fabs(down_uT - ref_down);
     deviation = dip_deviation > deviation ? dip_deviation : deviation;
-    dcm_real tolerance = s->mag_field_tolerance_ratio * ref_norm;
+    dcm_real tolerance_ratio = s->mag_field_tolerance_ratio;
     if (model) {
         /* Against the model: MAG_MODEL_MARGIN times how far the trusted field has been off it
          * of late, between the learnt reference's tolerance and mag_model_tolerance_ratio.
@@ -1367,8 +1367,9 @@ static dcm_real mag_trust(dcm_state *state, dcm_real norm_uT, dcm_real down_uT, 
          * the magnitude by 10 %) is then plainly a disturbance. */
         dcm_real ratio = MAG_MODEL_MARGIN * state->mag_model_deviation_ratio;
         ratio = ratio > s->mag_model_tolerance_ratio ? s->mag_model_tolerance_ratio : ratio;
-        tolerance = (ratio > s->mag_field_tolerance_ratio ? ratio : s->mag_field_tolerance_ratio) * ref_norm;
+        tolerance_ratio = ratio > tolerance_ratio ? ratio : tolerance_ratio;
     }
+    dcm_real tolerance = tolerance_ratio * ref_norm;
     dcm_real trust = DCM_REAL(1);
     if (deviation > tolerance) {
         state->diag.mag_disturbed_count++;
