@@ -209,6 +209,60 @@ static void test_gyro_offset_learnt_at_rest(double scale)
     CHECK(angle_between(R, truth) < bound_deg * DEG, "offset x%g: attitude error %.3g deg", scale, angle_between(R, truth) / DEG);
 }
 
+/* A compass told the Earth's field: its declination, and with model its magnitude and
+ * inclination too (the magnetic model's). */
+static dcm_settings field_settings(const double field_ned_uT[3], int model)
+{
+    dcm_settings s = dcm_settings_default();
+    s.mag_declination_rad = (dcm_real)atan2(field_ned_uT[1], field_ned_uT[0]);
+    if (model) {
+        s.mag_field_uT = (dcm_real)sqrt(field_ned_uT[0] * field_ned_uT[0] + field_ned_uT[1] * field_ned_uT[1] +
+                                        field_ned_uT[2] * field_ned_uT[2]);
+        s.mag_inclination_rad = (dcm_real)atan2(field_ned_uT[2], hypot(field_ned_uT[0], field_ned_uT[1]));
+    }
+    return s;
+}
+
+/* At rest at attitude truth, 100 Hz: 60 s in the Earth's field, then 60 s with local_ned_uT
+ * added to it, iron_uT on every reading. Returns the worst attitude error in the local field
+ * (deg); clean_trust gets the heading trust at the end of the clean minute, end the
+ * diagnostics at the end. */
+static double worst_in_local_field(const dcm_settings *s, dcm_real truth[3][3], const double field_ned_uT[3],
+                                   const double local_ned_uT[3], const dcm_real iron_uT[3], double *clean_trust,
+                                   dcm_diagnostics *end)
+{
+    const double disturbed_ned_uT[3] = {field_ned_uT[0] + local_ned_uT[0], field_ned_uT[1] + local_ned_uT[1],
+                                        field_ned_uT[2] + local_ned_uT[2]};
+    dcm_real f[3], m_clean[3], m_local[3];
+    rest_accel(truth, f);
+    body_field(truth, field_ned_uT, m_clean);
+    body_field(truth, disturbed_ned_uT, m_local);
+    dcm_state st;
+    dcm_init(&st, s);
+    const dcm_real gyro[3] = {0, 0, 0};
+    double worst_deg = 0.0;
+    for (int k = 0; k < 100 * 120; k++) {
+        double t = k / 100.0;
+        dcm_real m[3];
+        for (int i = 0; i < 3; i++) {
+            m[i] = (t < 60.0 ? m_clean[i] : m_local[i]) + iron_uT[i];
+        }
+        dcm_update_imu(&st, t, gyro, f);
+        dcm_update_mag(&st, t, m);
+        if (t >= 59.0 && t < 60.0) {
+            *clean_trust = dcm_get_diagnostics(&st).heading_trust;
+        }
+        if (t >= 60.0) {
+            dcm_real R[3][3];
+            dcm_get_dcm(&st, &R[0][0]);
+            double e = angle_between(R, truth) / DEG;
+            worst_deg = e > worst_deg ? e : worst_deg;
+        }
+    }
+    *end = dcm_get_diagnostics(&st);
+    return worst_deg;
+}
+
 /* A local field at rest, (0, 15, -15) uT on the Earth's 49 (its magnitude 19 % off, the
  * vertical component 30 %, beyond the model's 15 %; the heading 35 deg), for 60 s, longer
  * than recovery_time_s: learnt from the readings, the reference is taken
@@ -219,39 +273,17 @@ static void test_long_local_field_against_the_magnetic_model(void)
 {
     const double field_ned_uT[3] = {20.0, 2.0, 45.0};
     const double local_ned_uT[3] = {0.0, 15.0, -15.0};
-    dcm_real truth[3][3], f[3], m_clean[3], m_local[3];
+    const dcm_real no_iron[3] = {0, 0, 0};
+    dcm_real truth[3][3];
     dcm_from_euler((dcm_real)(2 * DEG), (dcm_real)(-3 * DEG), (dcm_real)(60 * DEG), truth);
-    rest_accel(truth, f);
-    body_field(truth, field_ned_uT, m_clean);
-    const double disturbed_ned_uT[3] = {field_ned_uT[0] + local_ned_uT[0], field_ned_uT[1] + local_ned_uT[1],
-                                        field_ned_uT[2] + local_ned_uT[2]};
-    body_field(truth, disturbed_ned_uT, m_local);
     /* the heading the local field points to: its horizontal direction's turn from the Earth's */
-    double swing_deg = (atan2(disturbed_ned_uT[1], disturbed_ned_uT[0]) - atan2(field_ned_uT[1], field_ned_uT[0])) / DEG;
+    double swing_deg = (atan2(field_ned_uT[1] + local_ned_uT[1], field_ned_uT[0] + local_ned_uT[0]) -
+                        atan2(field_ned_uT[1], field_ned_uT[0])) / DEG;
     for (int model = 0; model < 2; model++) {
-        dcm_settings s = dcm_settings_default();
-        s.mag_declination_rad = (dcm_real)atan2(field_ned_uT[1], field_ned_uT[0]);
-        if (model) {
-            s.mag_field_uT = (dcm_real)sqrt(field_ned_uT[0] * field_ned_uT[0] + field_ned_uT[1] * field_ned_uT[1] +
-                                            field_ned_uT[2] * field_ned_uT[2]);
-            s.mag_inclination_rad = (dcm_real)atan2(field_ned_uT[2], hypot(field_ned_uT[0], field_ned_uT[1]));
-        }
-        dcm_state st;
-        dcm_init(&st, &s);
-        const dcm_real gyro[3] = {0, 0, 0};
-        double worst_deg = 0.0;
-        for (int k = 0; k < 100 * 120; k++) { /* 100 Hz, 60 s clean, then 60 s in the local field */
-            double t = k / 100.0;
-            dcm_update_imu(&st, t, gyro, f);
-            dcm_update_mag(&st, t, t < 60.0 ? m_clean : m_local);
-            if (t >= 60.0) {
-                dcm_real R[3][3];
-                dcm_get_dcm(&st, &R[0][0]);
-                double e = angle_between(R, truth) / DEG;
-                worst_deg = e > worst_deg ? e : worst_deg;
-            }
-        }
-        dcm_diagnostics d = dcm_get_diagnostics(&st);
+        dcm_settings s = field_settings(field_ned_uT, model);
+        double clean_trust;
+        dcm_diagnostics d;
+        double worst_deg = worst_in_local_field(&s, truth, field_ned_uT, local_ned_uT, no_iron, &clean_trust, &d);
         if (model) {
             /* exact readings: the heading moves by rounding only */
             CHECK(worst_deg < 1e-3 && d.recoveries == 0, "model: attitude error %.3g deg in the local field, %d recoveries",
@@ -271,44 +303,17 @@ static void test_a_calibrated_compass_narrows_the_models_tolerance(void)
 {
     const double field_ned_uT[3] = {20.0, 2.0, 45.0};
     const double local_ned_uT[3] = {12.0, 8.0, -5.0}; /* turns the heading by 12 deg, inside the rejection angle */
-    const double disturbed_ned_uT[3] = {field_ned_uT[0] + local_ned_uT[0], field_ned_uT[1] + local_ned_uT[1],
-                                        field_ned_uT[2] + local_ned_uT[2]};
+    const dcm_real no_iron[3] = {0, 0, 0};
     const dcm_real iron_uT[3] = {0, 0, 3.5}; /* an uncalibrated installation: 7 % on the vertical */
-    dcm_real truth[3][3], f[3], m_clean[3], m_local[3];
+    dcm_real truth[3][3];
     dcm_from_euler((dcm_real)(1 * DEG), (dcm_real)(-2 * DEG), (dcm_real)(30 * DEG), truth);
-    rest_accel(truth, f);
-    body_field(truth, field_ned_uT, m_clean);
-    body_field(truth, disturbed_ned_uT, m_local);
     for (int uncalibrated = 0; uncalibrated < 2; uncalibrated++) {
-        dcm_settings s = dcm_settings_default();
-        s.mag_declination_rad = (dcm_real)atan2(field_ned_uT[1], field_ned_uT[0]);
-        s.mag_field_uT = (dcm_real)sqrt(field_ned_uT[0] * field_ned_uT[0] + field_ned_uT[1] * field_ned_uT[1] +
-                                        field_ned_uT[2] * field_ned_uT[2]);
-        s.mag_inclination_rad = (dcm_real)atan2(field_ned_uT[2], hypot(field_ned_uT[0], field_ned_uT[1]));
+        dcm_settings s = field_settings(field_ned_uT, 1);
         s.mag_iron_memory_s = 0; /* the iron stays as installed: nothing learns it here */
-        dcm_state st;
-        dcm_init(&st, &s);
-        const dcm_real gyro[3] = {0, 0, 0};
-        double worst_deg = 0.0, clean_trust = 0.0;
-        for (int k = 0; k < 100 * 120; k++) { /* 100 Hz, 60 s clean, then 60 s in the local field */
-            double t = k / 100.0;
-            dcm_real m[3];
-            for (int i = 0; i < 3; i++) {
-                m[i] = (t < 60.0 ? m_clean[i] : m_local[i]) + (dcm_real)uncalibrated * iron_uT[i];
-            }
-            dcm_update_imu(&st, t, gyro, f);
-            dcm_update_mag(&st, t, m);
-            dcm_diagnostics d = dcm_get_diagnostics(&st);
-            if (t >= 59.0 && t < 60.0) {
-                clean_trust = d.heading_trust;
-            }
-            if (t >= 60.0) {
-                dcm_real R[3][3];
-                dcm_get_dcm(&st, &R[0][0]);
-                double e = angle_between(R, truth) / DEG;
-                worst_deg = e > worst_deg ? e : worst_deg;
-            }
-        }
+        double clean_trust = 0.0;
+        dcm_diagnostics d;
+        double worst_deg =
+            worst_in_local_field(&s, truth, field_ned_uT, local_ned_uT, uncalibrated ? iron_uT : no_iron, &clean_trust, &d);
         /* both trust the Earth's field, the iron's 7 % off the model included */
         CHECK(clean_trust > 0.5, "%s: heading trust %.3g in the Earth's field", uncalibrated ? "uncalibrated" : "calibrated",
               clean_trust);
