@@ -131,17 +131,20 @@ def run_key(scenario: Scenario, estimator_label: str, scenario_path: str | Path)
     """What a run's scores depend on: the whole scenario (seed and sensor variant applied),
     the estimator and its configuration (a calibration file it names by its content, a
     user's estimator by its source file, a reference filter by its package's version), the
-    code, and a recording's file where it replays one (its size and time, not its bytes: a
-    log can be large). A finished run whose key differs is stale."""
-    stamp = None
+    code, and the run's inputs: the readings' cache key (with the flight's, it holds the
+    files a scenario names by their content: a JSBSim script, a MuJoCo model, a Kalibr
+    imu.yaml, the rig's scenario), or a recording's file where it replays one (its size and
+    time, not its bytes: a log can be large). A finished run whose key differs is stale."""
+    scenario = _paths_beside(scenario, Path(scenario_path))
     if scenario.vehicle.backend == "replay":
         try:
             log = resolve_data_path(scenario.replay.path, scenario_path)
-            stamp = [log.stat().st_size, log.stat().st_mtime_ns]
+            inputs = [log.stat().st_size, log.stat().st_mtime_ns]
         except ReplayError:
-            stamp = "missing"  # the run itself says why
-    return key_of(_paths_beside(scenario, Path(scenario_path)).model_dump(mode="json"), estimator_label,
-                  code_key(estimator_label), code_digest(), stamp)
+            inputs = "missing"  # the run itself says why
+    else:
+        inputs = measurements_key(scenario, truth_key(scenario))
+    return key_of(scenario.model_dump(mode="json"), estimator_label, code_key(estimator_label), code_digest(), inputs)
 
 
 def with_sensor_phases(truth: Truth, scenario: Scenario) -> Truth:

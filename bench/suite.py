@@ -55,8 +55,9 @@ def plan(paths: Iterable[Path], seeds: int, estimators: tuple[str, ...], out_roo
         start = scenario.meta.seed if first_seed is None else first_seed
         for point in points:
             name = variant_name(scenario.meta.name, point)
+            varied = variant(scenario, point)
             for seed in range(start, start + seeds):
-                seeded = with_seed(variant(scenario, point) if point else scenario, seed)
+                seeded = with_seed(varied, seed)
                 todo = tuple(e for e in estimators if not _finished(run_dir(out_root, name, e, seed), run_key(seeded, e, path)))
                 if todo:
                     tasks.append(Task(str(path), seed, todo, record, point))

@@ -67,6 +67,21 @@ def test_a_calibration_file_is_keyed_by_its_content(tmp_path):
     assert run_key(scenario, label, SMOKE) != first
 
 
+def test_a_file_the_scenario_names_is_keyed_by_its_content(tmp_path):
+    """A Kalibr imu.yaml the scenario names, changed under the same name, makes its runs
+    stale: the readings drawn from it differ, so the scores would be another model's."""
+    imu_yaml = tmp_path / "imu.yaml"
+    imu_yaml.write_text("accelerometer_noise_density: 1.86e-03\naccelerometer_random_walk: 4.33e-04\n"
+                        "gyroscope_noise_density: 1.87e-04\ngyroscope_random_walk: 2.66e-05\n")
+    scenario_path = tmp_path / "smoke-short.toml"
+    scenario_path.write_text(SMOKE.read_text() + f'\n[sensors]\nkalibr_imu_yaml = "{imu_yaml}"\n')
+    scenario = load_scenario(scenario_path)[0]
+    first = run_key(scenario, "dcm", scenario_path)
+    assert run_key(scenario, "dcm", scenario_path) == first
+    imu_yaml.write_text(imu_yaml.read_text().replace("1.87e-04", "3.0e-04"))
+    assert run_key(scenario, "dcm", scenario_path) != first
+
+
 def test_dask_cluster_gives_identical_results(tmp_path):
     distributed = pytest.importorskip("distributed")
     tasks, _ = plan([SMOKE], 2, ("dcm",), tmp_path / "local")
