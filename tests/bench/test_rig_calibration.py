@@ -10,12 +10,10 @@ import pytest
 
 from bench.cache import Cache
 from bench.estimators import resolve
+from bench.imucal import MG
 from bench.pipeline import get_measurements, measurements_key
 from bench.scenario import ScenarioError, parse_scenario
 from bench.score import errors_of
-from contracts import GRAVITY_M_S2
-
-MG = GRAVITY_M_S2 / 1000.0
 
 
 @pytest.fixture(scope="module")

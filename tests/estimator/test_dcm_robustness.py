@@ -31,6 +31,9 @@ def precision(request):
 def _assert_finite(est):
     for name in OUTPUTS:
         assert np.isfinite(getattr(est, name)).all(), name
+    for name in ("pos_ned_m", "vel_ned_m_s", "accel_offset_m_s2"):  # an aided replay's navigation
+        if getattr(est, name) is not None:
+            assert np.isfinite(getattr(est, name)).all(), name
     for name in ("mag_offset_uT", "mag_soft_iron"):  # the online iron learner's, with a magnetometer
         if est.meta.get(name) is not None:
             assert np.isfinite(est.meta[name]).all(), name
@@ -102,8 +105,7 @@ def test_fuzz_with_gps_and_baro_keeps_navigation_finite(precision, model):
         est = estimator.replay(t, gyro, accel, mag_t_s=mag_t, mag_uT=mag, **_adversarial_aiding(rng, t),
                                config=config, precision=precision)
         _assert_finite(est)
-        for name in ("pos_ned_m", "vel_ned_m_s", "accel_offset_m_s2"):
-            assert np.isfinite(getattr(est, name)).all(), name
+        assert est.pos_ned_m is not None, "aided: the navigation is checked too"
         total += n
     assert total >= 100_000
 

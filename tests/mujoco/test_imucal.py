@@ -73,8 +73,8 @@ def test_corrected_readings_at_rest_are_one_g(calibration, gimbal_truth, gimbal_
     assert raw_error > 20 * MG  # the consumer part's offset and gains, before
 
 
-def test_the_calibration_takes_the_accelerometer_errors_off_another_run(calibration, tumble_truth):
-    tumble = sensors.simulate(tumble_truth, CONSUMER_IRON, SEED)  # the same unit, a different motion
+def test_the_calibration_takes_the_accelerometer_errors_off_another_run(calibration, tumble_truth, tumble_measurements):
+    tumble = tumble_measurements  # the same unit (seed 4), a different motion
     raw = errors_of(tumble_truth, run_dcm(tumble)).inclination_rad
     fixed = errors_of(tumble_truth, run_dcm(tumble, imu_calibration=calibration)).inclination_rad
     rms_raw, rms_fixed = (float(np.degrees(np.sqrt(np.mean(x**2)))) for x in (raw, fixed))
@@ -84,10 +84,10 @@ def test_the_calibration_takes_the_accelerometer_errors_off_another_run(calibrat
     assert rms_fixed < 1.0 and rms_fixed < rms_raw / 3
 
 
-def test_a_reference_filter_is_given_the_calibrated_readings(calibration, tumble_truth, tmp_path):
+def test_a_reference_filter_is_given_the_calibrated_readings(calibration, tumble_truth, tumble_measurements, tmp_path):
     from bench.estimators import resolve
 
-    tumble = sensors.simulate(tumble_truth, CONSUMER_IRON, SEED)
+    tumble = tumble_measurements
     path = calibration.save(tmp_path / "imu.json")
     rms = {spec: float(np.degrees(np.sqrt(np.mean(errors_of(tumble_truth, resolve(spec)[1](tumble)).inclination_rad ** 2))))
            for spec in ("vqf", f"vqf:imu_calibration={path}")}
