@@ -72,9 +72,10 @@ def run_dcm(
             baro_t_s=meas.baro_t_s,
             baro_pressure_pa=meas.baro_pressure_pa,
         )
-    imu = meas if imu_calibration is None else imu_calibration.apply(meas)  # as the sensor driver passes them on
-    est = estimator.replay(imu.imu_t_s, imu.gyro_rad_s, imu.accel_m_s2, config=config, precision=precision, **streams)
-    return est if imu_calibration is None else imu_calibration.raw_offsets(est, meas)
+    def replay(imu: Measurements) -> Estimate:
+        return estimator.replay(imu.imu_t_s, imu.gyro_rad_s, imu.accel_m_s2, config=config, precision=precision, **streams)
+
+    return replay(meas) if imu_calibration is None else imu_calibration.run(replay, meas)
 
 
 def _rate_hz(t_s: np.ndarray) -> float:
@@ -268,9 +269,7 @@ def _calibrated(fn: EstimatorFn, mag: MagCalibration | None, imu: ImuCalibration
     them on (the DCM takes its calibrations itself: the magnetometer's seeds its iron learner)."""
     def run(meas: Measurements) -> Estimate:
         readings = meas if mag is None else dataclasses.replace(meas, mag_uT=mag.apply(meas.mag_uT))
-        readings = readings if imu is None else imu.apply(readings)
-        est = fn(readings)
-        return est if imu is None else imu.raw_offsets(est, meas)
+        return fn(readings) if imu is None else imu.run(fn, readings)
 
     return run
 

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -108,6 +109,11 @@ class ImuCalibration:
         if est.gyro_bias_rad_s is not None:
             changes["gyro_bias_rad_s"] = gyro_taken + est.gyro_bias_rad_s @ np.linalg.inv(self.gyro_matrix).T
         return dataclasses.replace(est, **changes)
+
+    def run(self, fn: Callable[[Measurements], Estimate], meas: Measurements) -> Estimate:
+        """``fn`` given the calibrated readings, as a sensor driver passes them on, its
+        Estimate's offsets turned back into the raw sensor's."""
+        return self.raw_offsets(fn(self.apply(meas)), meas)
 
     def to_dict(self) -> dict:
         return {

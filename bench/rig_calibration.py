@@ -56,11 +56,13 @@ def calibrated(meas: Measurements, mag: MagCalibration, imu: imucal.ImuCalibrati
     calibration left them: offsets through the corrections, gain matrices multiplied by them."""
     out = imu.apply(meas)
     W, Ma, Mg = mag.soft_iron, imu.accel_matrix, imu.gyro_matrix
-    accel_taken, gyro_taken = imu.temperature_terms(meas)
+    # an injected offset goes through the correction as a reading of it would
+    biases = imu.apply(dataclasses.replace(meas, accel_m_s2=meas.injected_accel_bias_m_s2,
+                                           gyro_rad_s=meas.injected_gyro_bias_rad_s))
     changes = {
         "mag_uT": mag.apply(meas.mag_uT),
-        "injected_accel_bias_m_s2": (meas.injected_accel_bias_m_s2 - imu.accel_offset_m_s2 - accel_taken) @ Ma.T,
-        "injected_gyro_bias_rad_s": (meas.injected_gyro_bias_rad_s - gyro_taken) @ Mg.T,
+        "injected_accel_bias_m_s2": biases.accel_m_s2,
+        "injected_gyro_bias_rad_s": biases.gyro_rad_s,
     }
     if meas.injected_mag_offset_uT is not None:
         changes["injected_mag_offset_uT"] = (meas.injected_mag_offset_uT - mag.hard_iron_uT) @ W.T
