@@ -82,10 +82,11 @@ def _rate_hz(t_s: np.ndarray) -> float:
     return 1.0 / float(np.median(np.diff(t_s)))
 
 
-def _mag_at_imu_times(meas: Measurements) -> np.ndarray:
-    """The latest magnetometer reading at each IMU sample (sample and hold), as a filter sees it."""
-    idx = np.searchsorted(meas.mag_t_s, meas.imu_t_s, side="right") - 1
-    return meas.mag_uT[np.clip(idx, 0, len(meas.mag_t_s) - 1)]
+def mag_at_imu_times(mag_t_s: np.ndarray, mag_uT: np.ndarray, imu_t_s: np.ndarray) -> np.ndarray:
+    """The latest magnetometer reading at each IMU sample (sample and hold), as a filter
+    running at the IMU's rate sees it."""
+    idx = np.searchsorted(mag_t_s, imu_t_s, side="right") - 1
+    return mag_uT[np.clip(idx, 0, len(mag_t_s) - 1)]
 
 
 def _estimate_from_earth_frame(meas: Measurements, q_wxyz: np.ndarray, name: str, earth_to_ned: np.ndarray) -> Estimate:
@@ -152,7 +153,8 @@ def _reference(quaternions: Callable, name: str) -> EstimatorFn:
     def run(meas: Measurements) -> Estimate:
         rate = _rate_hz(meas.imu_t_s)
         flu = FRD_TO_FLU.T  # row vectors: v_flu = v_frd @ D^T
-        q = quaternions(rate, meas.gyro_rad_s @ flu, meas.accel_m_s2 @ flu, _mag_at_imu_times(meas) @ flu)
+        mag = mag_at_imu_times(meas.mag_t_s, meas.mag_uT, meas.imu_t_s)
+        q = quaternions(rate, meas.gyro_rad_s @ flu, meas.accel_m_s2 @ flu, mag @ flu)
         field = np.asarray(meas.meta["earth_field_ned_uT"], dtype=float)
         return _estimate_from_earth_frame(meas, q, name, _earth_alignment(quaternions, rate, field))
 

@@ -32,6 +32,7 @@ import numpy as np
 
 import estimator
 from bench.cache import Cache
+from bench.estimators import mag_at_imu_times
 from bench.pipeline import get_measurements, get_truth
 from bench.scenario import load_scenario, shipped_scenarios_dir
 from timing import best_of
@@ -178,8 +179,7 @@ def main() -> None:
 
     streams = _bench_streams(args.samples, Cache(args.cache_dir))
     imu_t, gyro, accel = streams.pop("imu_t_s"), streams.pop("gyro_rad_s"), streams.pop("accel_m_s2")
-    latest = np.searchsorted(streams["mag_t_s"], imu_t, side="right") - 1
-    held_mag = streams["mag_uT"][np.clip(latest, 0, len(streams["mag_t_s"]) - 1)]  # sample and hold
+    held_mag = mag_at_imu_times(streams["mag_t_s"], streams["mag_uT"], imu_t)
     bench_dt = float(np.median(np.diff(imu_t)))
     print(f"\n{len(imu_t)} samples of bank-45-sustained's consumer streams at {1 / bench_dt:.0f} Hz, tiled; "
           f"best of {args.repeat}")
