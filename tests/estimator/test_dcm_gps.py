@@ -261,15 +261,23 @@ def _isa_pressure_pa(alt_m):
     return 101325.0 * (1.0 - np.asarray(alt_m) / 44330.77) ** (1.0 / 0.190263)
 
 
+def _aided_straight(duration_s, accel_offset=0.0, gps_alt_error_m=None):
+    """The straight flight with GPS and a 50 Hz barometer, the accelerometer reading
+    accel_offset on top, GPS altitude off by gps_alt_error_m(gps_t) where given."""
+    t, R, gyro, f, mag, pos, vel = _straight(duration_s)
+    gps_t, gps_p, gps_v = _gps(t, pos, vel)
+    if gps_alt_error_m is not None:
+        gps_p[:, 2] += gps_alt_error_m(gps_t)
+    baro_t = t[::2]  # 50 Hz
+    est, trace = estimator.replay_with_trace(t, gyro, f + accel_offset, mag_t_s=t, mag_uT=mag, gps_t_s=gps_t,
+                                             gps_pos_ned_m=gps_p, gps_vel_ned_m_s=gps_v, baro_t_s=baro_t,
+                                             baro_pressure_pa=_isa_pressure_pa(500.0 - pos[::2, 2]), config=_config())
+    return t, pos, est, trace
+
+
 @pytest.mark.parametrize("offset", [[0.0, 0.0, 0.3], [0.0, 0.0, -0.5]])
 def test_accel_offset_recovered_within_20_percent_after_120_s(offset):
-    t, R, gyro, f, mag, pos, vel = _straight(120.0)
-    gps_t, gps_p, gps_v = _gps(t, pos, vel)
-    baro_t = t[::2]  # 50 Hz
-    baro_p = _isa_pressure_pa(500.0 - pos[::2, 2])
-    est, trace = estimator.replay_with_trace(t, gyro, f + offset, mag_t_s=t, mag_uT=mag, gps_t_s=gps_t,
-                                             gps_pos_ned_m=gps_p, gps_vel_ned_m_s=gps_v, baro_t_s=baro_t,
-                                             baro_pressure_pa=baro_p, config=_config())
+    _, _, _, trace = _aided_straight(120.0, np.array(offset))
     learnt = np.array([trace[f"accel_offset_{a}_m_s2"][-1] for a in "xyz"])
     print(f"injected {offset}, learnt {np.round(learnt, 3)} after 120 s")
     assert abs(learnt[2] - offset[2]) < 0.2 * abs(offset[2])
@@ -281,17 +289,12 @@ def test_only_the_offset_along_the_specific_force_is_learnt_in_level_flight():
     the tilt loops take it, and the offset is left alone there rather than drift along with
     the tilt; the vertical one (along the specific force) is learnt."""
     offset = np.array([0.0, 0.2, 0.3])
-    t, R, gyro, f, mag, pos, vel = _straight(120.0)
-    gps_t, gps_p, gps_v = _gps(t, pos, vel)
-    baro_t = t[::2]
-    est, trace = estimator.replay_with_trace(t, gyro, f + offset, mag_t_s=t, mag_uT=mag, gps_t_s=gps_t,
-                                             gps_pos_ned_m=gps_p, gps_vel_ned_m_s=gps_v, baro_t_s=baro_t,
-                                             baro_pressure_pa=_isa_pressure_pa(500.0 - pos[::2, 2]), config=_config())
+    _, _, est, trace = _aided_straight(120.0, offset)
     learnt = np.array([trace[f"accel_offset_{a}_m_s2"][-1] for a in "xyz"])
     assert abs(learnt[2] - offset[2]) < 0.2 * offset[2]  # the issue's 20 % after 120 s
     # across the specific force: nothing but the vertical's share through the 0.2 m/s^2 / g of roll
     assert np.all(np.abs(learnt[:2]) < 0.2 * 0.2 * 0.2)
-    roll_deg = np.degrees(np.arctan2(est.R_body_to_ned[-1, 2, 1], est.R_body_to_ned[-1, 2, 2]))
+    roll_deg = np.degrees(est.euler_rpy_rad[-1, 0])
     assert roll_deg == pytest.approx(np.degrees(np.arctan2(-offset[1], G_M_S2)), abs=0.1)  # the tilt takes it
 
 
@@ -301,13 +304,8 @@ def test_a_gps_altitude_error_is_not_learnt_as_an_accelerometer_offset():
     the barometer. Pulled towards GPS altitude as well, and moved by the offset's drift through
     the barometer's loop, the position wanted a vertical velocity that GPS velocity denied, and
     the loop balanced the two with a vertical accelerometer offset: 0.14 m/s^2 after 60 s here."""
-    t, R, gyro, f, mag, pos, vel = _straight(60.0)
-    gps_t, gps_p, gps_v = _gps(t, pos, vel)
-    gps_p[:, 2] += np.where(gps_t > 20.0, 5.0, 0.0)  # from 20 s: after the barometer's offset was set
-    baro_t = t[::2]
-    est, trace = estimator.replay_with_trace(t, gyro, f, mag_t_s=t, mag_uT=mag, gps_t_s=gps_t, gps_pos_ned_m=gps_p,
-                                             gps_vel_ned_m_s=gps_v, baro_t_s=baro_t,
-                                             baro_pressure_pa=_isa_pressure_pa(500.0 - pos[::2, 2]), config=_config())
+    # from 20 s: after the barometer's offset was set
+    t, pos, est, trace = _aided_straight(60.0, gps_alt_error_m=lambda gps_t: np.where(gps_t > 20.0, 5.0, 0.0))
     learnt_z = trace["accel_offset_z_m_s2"][t > 30.0]
     # exact readings and nothing inconsistent left in the vertical: no offset, to rounding
     assert np.abs(learnt_z).max() < 1e-9
