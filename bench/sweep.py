@@ -74,7 +74,7 @@ def parse_sweep(text: str) -> tuple[str, list[Value]]:
             raise SweepError(f"--sweep {text!r}: {exc}") from None
     elif name not in _dcm_fields():
         raise SweepError(f"--sweep {text!r}: {name} is not a DcmConfig field ({', '.join(_dcm_fields())}) nor a sensor figure sensors.KIND.FIELD")
-    options = choices(name) if name.startswith(PREFIX) else None
+    options = choices(name)
     if options is not None:
         names = spec.split(",")
         for v in names:
