@@ -65,11 +65,12 @@ def _output(shape: tuple[int, ...]) -> np.ndarray:
     pages, and the first touch of huge pages new to the process can be slow (on a 2-core
     virtual machine, ``benchmarks/estimator_vs_vqf.py``: a process's first replay of 2 million
     samples took 1.5 s on them and 0.5 s on plain pages, a repeat 0.4 s on huge pages). A long
-    log is usually replayed once."""
+    log is usually replayed once. The pages are faulted in by the one mapping call where Linux
+    offers it (``MAP_POPULATE``): cheaper than a fault per page as the replay first writes it."""
     count = int(np.prod(shape))
     if 8 * count < _HUGE_PAGE_BYTES or not hasattr(mmap, "MAP_PRIVATE"):
         return np.empty(shape)
-    memory = mmap.mmap(-1, 8 * count, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    memory = mmap.mmap(-1, 8 * count, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS | getattr(mmap, "MAP_POPULATE", 0))
     return np.frombuffer(memory, dtype=np.float64, count=count).reshape(shape)
 
 
