@@ -41,11 +41,11 @@ def _scenario_flight(path: Path, seed: int | None, cache_dir: Path | None, use_c
     """Fly a scenario file and simulate its sensors; returns (Truth or None for a recording,
     Measurements, a label)."""
     from .cache import Cache
-    from .pipeline import _paths_beside, get_measurements, get_truth, with_seed
+    from .pipeline import get_measurements, get_truth, with_seed
     from .scenario import ScenarioError, load_scenario
 
     try:
-        scenario = _paths_beside(load_scenario(path)[0], path)
+        scenario = load_scenario(path)[0]
     except ScenarioError as exc:
         raise InputError(str(exc)) from None
     if seed is not None:

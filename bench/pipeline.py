@@ -78,17 +78,6 @@ def measurements_key(scenario: Scenario, truth_key_: str) -> str:
     return key_of(truth_key_, settings, scenario.meta.seed, source_digest(sensors))
 
 
-def _paths_beside(scenario: Scenario, path: Path) -> Scenario:
-    """Files a scenario names (a Kalibr imu.yaml) are found beside the scenario file."""
-    kalibr = scenario.sensors.kalibr_imu_yaml
-    if not kalibr or Path(kalibr).is_absolute():
-        return scenario
-    resolved = Path(path).resolve().parent / kalibr
-    if not resolved.is_file():
-        raise ScenarioError(f"{path}: sensors.kalibr_imu_yaml = {kalibr!r}: no such file ({resolved})")
-    return scenario.model_copy(update={"sensors": dataclasses.replace(scenario.sensors, kalibr_imu_yaml=str(resolved))})
-
-
 def get_truth(scenario: Scenario, cache: Cache) -> tuple[Truth, str, bool]:
     key = truth_key(scenario)
     truth = cache.get_truth(key)
@@ -135,7 +124,6 @@ def run_key(scenario: Scenario, estimator_label: str, scenario_path: str | Path)
     files a scenario names by their content: a JSBSim script, a MuJoCo model, a Kalibr
     imu.yaml, the rig's scenario), or a recording's file where it replays one (its size and
     time, not its bytes: a log can be large). A finished run whose key differs is stale."""
-    scenario = _paths_beside(scenario, Path(scenario_path))
     if scenario.vehicle.backend == "replay":
         try:
             log = resolve_data_path(scenario.replay.path, scenario_path)
@@ -169,11 +157,11 @@ def run_scenario(
     """Fly (or fetch) Truth, simulate (or fetch) Measurements, run and score each estimator.
 
     ``scenario`` runs that (a sensor sweep's variant of the file's) instead of the file's own;
-    files it names are still found beside ``path``.
+    a recording it names is still found beside ``path``.
     """
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    scenario = _paths_beside(scenario or load_scenario(path)[0], path)
+    scenario = scenario or load_scenario(path)[0]
     if seed is not None:
         scenario = with_seed(scenario, seed)
     resolved = [resolve(spec) for spec in estimators]  # unknown names fail before flying

@@ -347,12 +347,26 @@ _MANOEUVRE_TAGS = {
 }
 
 
-def parse_scenario(text: str, source: str) -> Scenario:
-    """Parse and validate scenario TOML text; ``source`` names it in error messages."""
+def _files_beside(doc: dict, base_dir: Path) -> None:
+    """A file the sensors name by a relative path (a Kalibr imu.yaml) is the one in
+    ``base_dir``, wherever the bench is started; made absolute in ``doc`` before validation,
+    which reads it."""
+    sensors = doc.get("sensors")
+    kalibr = sensors.get("kalibr_imu_yaml") if isinstance(sensors, dict) else None
+    if isinstance(kalibr, str) and kalibr and not Path(kalibr).is_absolute():
+        sensors["kalibr_imu_yaml"] = str((base_dir / kalibr).resolve())
+
+
+def parse_scenario(text: str, source: str, base_dir: Path | None = None) -> Scenario:
+    """Parse and validate scenario TOML text; ``source`` names it in error messages, and
+    relative paths in it are taken from ``base_dir`` (the scenario file's folder), or else
+    from the current directory."""
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{source}: not valid TOML: {exc}") from None
+    if base_dir is not None:
+        _files_beside(doc, base_dir)
     try:
         return Scenario.model_validate(doc)
     except ValidationError as exc:
@@ -385,7 +399,7 @@ def load_scenario(path: str | Path) -> tuple[Scenario, str]:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ScenarioError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    return parse_scenario(text, str(path)), hashlib.sha256(raw).hexdigest()
+    return parse_scenario(text, str(path), path.resolve().parent), hashlib.sha256(raw).hexdigest()
 
 
 def shipped_scenarios_dir() -> Path:

@@ -128,3 +128,23 @@ def test_not_toml_and_unreadable(tmp_path):
     binary.write_bytes(b"\xff\xfe\x00")
     with pytest.raises(ScenarioError, match="b.toml: not UTF-8 text"):
         load_scenario(binary)
+
+
+def test_a_file_named_relatively_is_the_one_beside_the_scenario(tmp_path, monkeypatch):
+    """kalibr_imu_yaml = "imu.yaml" means the file beside the scenario, whichever directory
+    the bench runs in: the IMU's noise is that file's, and a missing one is named with the
+    field and where it was looked for."""
+    folder = tmp_path / "flights"
+    folder.mkdir()
+    (folder / "imu.yaml").write_text("accelerometer_noise_density: 1.86e-03\naccelerometer_random_walk: 4.33e-04\n"
+                                     "gyroscope_noise_density: 1.87e-04\ngyroscope_random_walk: 2.66e-05\n")
+    path = folder / "ok.toml"
+    path.write_text(GOOD + '\n[sensors]\nkalibr_imu_yaml = "imu.yaml"\n')
+    monkeypatch.chdir(tmp_path)  # not the scenario's folder
+    profile = load_scenario(path)[0].sensors.resolved()
+    assert profile.gyro.noise_density_rad_s_rt_hz == 1.87e-04
+    assert profile.accel.random_walk_m_s3_rt_hz == 4.33e-04
+    (folder / "imu.yaml").unlink()
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    assert "sensors.kalibr_imu_yaml" in str(info.value) and str(folder / "imu.yaml") in str(info.value)
