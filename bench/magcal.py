@@ -43,7 +43,7 @@ if TYPE_CHECKING:
 COVERAGE_CELLS = 20
 MIN_CELL_SAMPLES = 3
 MIN_COVERAGE = 0.7  # of the 20 cells; a tumble or the gimbal programme covers all of them
-MAX_CONDITION = 1e6  # of the scaled design matrix; planar data reach 1e8 and more
+MAX_CONDITION = 100.0  # of the scaled design matrix, its fit left out: the rig 5, a sphere 3.3, a circle or a band within 6 deg of one 270-300
 MIN_SAMPLES = 50
 RADIUS_RANGE = (0.5, 2.0)  # sphere-fit radius over B: soft iron within +-50 %
 AXIS_CONE_DEG = 45.0  # "near +x": within this angle of the axis
@@ -64,7 +64,7 @@ class MagCalibration:
     field_uT: float  # the reference magnitude B the correction is scaled to
     rms_uT: float  # RMS of |m_corrected| - B
     coverage: float  # fraction of the COVERAGE_CELLS direction cells holding samples
-    condition_number: float  # of the scaled algebraic-fit design matrix
+    condition_number: float  # of the scaled algebraic-fit design matrix, the fit's own null direction left out
     n_samples: int
     refined: bool  # Levenberg-Marquardt refinement ran
     source: str = ""
@@ -222,14 +222,17 @@ def fit_ellipsoid(m: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """Li and Griffiths' ellipsoid-specific algebraic fit.
 
     Returns the centre c (3,), the shape matrix M (3, 3) with (m - c)^T M (m - c) = 1 on the
-    ellipsoid, and the condition number of the (scaled) design matrix. Raises
-    CalibrationError when the best quadric is not an ellipsoid.
+    ellipsoid, and the condition number of the (scaled) design matrix without its smallest
+    singular value: that one is the fitted quadric's own residual (zero for readings without
+    noise), while a second small one means a second quadric fits as well (readings near a
+    plane or a line). Raises CalibrationError when the best quadric is not an ellipsoid.
     """
     mu = m.mean(axis=0)
     s = float(np.sqrt(np.mean(np.sum((m - mu) ** 2, axis=1))))
     x, y, z = ((m - mu) / s).T
     D = np.array([x * x, y * y, z * z, 2 * y * z, 2 * x * z, 2 * x * y, 2 * x, 2 * y, 2 * z, np.ones_like(x)])
-    cond = float(np.linalg.cond(D.T))
+    singular = np.linalg.svd(D.T, compute_uv=False)
+    cond = float(singular[0] / singular[-2]) if singular[-2] > 0 else math.inf
     S = D @ D.T
     S11, S12, S22 = S[:6, :6], S[:6, 6:], S[6:, 6:]
     k = 4.0

@@ -5,7 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench.magcal import CalibrationError, MagCalibration, calibrate, calibrate_measurements, compare_with_injected, heading_error_deg
+from bench.magcal import (
+    MAX_CONDITION,
+    CalibrationError,
+    MagCalibration,
+    calibrate,
+    calibrate_measurements,
+    compare_with_injected,
+    fit_ellipsoid,
+    heading_error_deg,
+)
 
 from mujoco_helpers import HARD_IRON_UT, SOFT_IRON
 
@@ -91,3 +100,22 @@ def test_calibration_file_round_trips(tmp_path):
     (tmp_path / "bad.json").write_text('{"kind": "scores"}')
     with pytest.raises(CalibrationError, match="not a mag_calibration file"):
         MagCalibration.load(tmp_path / "bad.json")
+
+
+def test_readings_without_noise_are_calibrated_exactly():
+    """A noise-free sensor (the ideal profile) puts its readings exactly on the ellipsoid, so
+    the fit's own quadric is an exact null direction of the design matrix; it is not a sign of
+    degenerate readings, and the iron is recovered to rounding."""
+    cal = calibrate(_readings(_sphere(3000), noise_uT=0.0), B_UT)
+    np.testing.assert_allclose(cal.hard_iron_uT, H, atol=1e-9)
+    np.testing.assert_allclose(cal.soft_iron, np.linalg.inv(W), atol=1e-9)
+    assert cal.condition_number < 10
+
+
+def test_readings_near_a_plane_are_ill_conditioned_and_a_tumble_is_not(tumble_measurements):
+    # a level circle with the HMC5883L's 0.2 uT of noise: a second quadric (the plane)
+    # fits as well as the ellipsoid, so the condition number is the field over the noise
+    yaw = np.linspace(0, 2 * np.pi, 2000)
+    circle = np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], axis=1)
+    assert fit_ellipsoid(_readings(circle))[2] > MAX_CONDITION
+    assert fit_ellipsoid(tumble_measurements.mag_uT)[2] < 0.1 * MAX_CONDITION
