@@ -159,16 +159,24 @@ class ImuCalibration:
         return cls(offset, *matrices, *coefficients, float(reference), *quality, str(doc.get("source", "")))
 
 
-def _clipped(x: np.ndarray) -> np.ndarray:
+def _clipped(x: np.ndarray, reference: np.ndarray) -> np.ndarray:
     """Samples at a sensor's range: an axis's extreme value held by several samples (a
     plateau; a tactical gyro's 100 deg/s is below the rig's turn rates). They are no longer
-    linear in the reference and stay out of the fit."""
+    linear in the reference and stay out of the fit. Not a plateau where the reference holds
+    as still (within two of the readings' steps) at the value read to within 5 % (gain and
+    offset errors): a steady rate or attitude read by a quantised sensor without noise."""
     out = np.zeros(len(x), dtype=bool)
     finite = np.where(np.isfinite(x), x, 0.0)
     for axis in range(x.shape[1]):
+        steps = np.diff(np.unique(finite[:, axis]))
+        quantum = float(steps.min()) if len(steps) else 0.0
         for extreme in (finite[:, axis].max(), finite[:, axis].min()):
             at = finite[:, axis] == extreme
-            if extreme != 0.0 and at.sum() >= CLIPPED_PLATEAU:
+            if extreme == 0.0 or at.sum() < CLIPPED_PLATEAU:
+                continue
+            ref = reference[at, axis]
+            read_as_it_is = np.ptp(ref) <= 2 * quantum and abs(ref.mean() - extreme) <= 0.05 * abs(extreme)
+            if not read_as_it_is:
                 out |= at
     return out
 
@@ -205,7 +213,7 @@ def fit(meas: Measurements, truth: Truth, source: str = "") -> ImuCalibration:
     w = truth.at("omega_body_rad_s", t)
     a, g = np.asarray(meas.accel_m_s2, dtype=np.float64), np.asarray(meas.gyro_rad_s, dtype=np.float64)
     ok = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(g), axis=1)
-    ok &= ~_clipped(a) & ~_clipped(g)
+    ok &= ~_clipped(a, f) & ~_clipped(g, w)
     if int(ok.sum()) < MIN_SAMPLES:
         raise CalibrationError(f"{int(ok.sum())} finite IMU samples, at least {MIN_SAMPLES} needed")
     f, w, a, g = f[ok], w[ok], a[ok], g[ok]

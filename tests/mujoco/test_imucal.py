@@ -61,6 +61,23 @@ def test_readings_at_the_sensors_range_stay_out_of_the_fit(gimbal_truth):
     assert e["gyro_gain_error"] < 2e-4
 
 
+def test_a_quantised_unit_without_noise_is_fitted_not_refused(gimbal_truth):
+    """Without noise, a quantised sensor reads the gimbal's steady turns and holds as one value
+    over many samples, as a clipped one would at its range; it is not clipped (the reference
+    holds as still there), and the fit recovers the unit to its quantisation."""
+    from sensors.settings import Overrides, SensorSettings
+
+    lsb = Overrides(gyro={"lsb_rad_s": np.radians(1 / 16.4)}, accel={"lsb_m_s2": GRAVITY_M_S2 / 2048})
+    meas = sensors.simulate(gimbal_truth, SensorSettings(profile="ideal", overrides=lsb), SEED)
+    cal = imucal.fit(meas, gimbal_truth)
+    # without noise to dither it, rounding is systematic at each steady rate and attitude: a
+    # gain error up to a step over the reading, 0.06 deg/s of the 112 deg/s turns (5e-4) and
+    # 0.5 mg of 1 g; the offset stays near zero
+    np.testing.assert_allclose(cal.gyro_matrix, np.eye(3), atol=5e-4)
+    np.testing.assert_allclose(cal.accel_matrix, np.eye(3), atol=5e-4)
+    assert np.linalg.norm(cal.accel_offset_m_s2) < 0.1 * MG
+
+
 def test_corrected_readings_at_rest_are_one_g(calibration, gimbal_truth, gimbal_measurements):
     corrected = calibration.apply(gimbal_measurements)
     rest = gimbal_measurements.imu_t_s < 2.0  # the programme starts with 2 s of rest
