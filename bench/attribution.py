@@ -3,7 +3,9 @@
 The scenario is flown once; its sensors are then simulated with every error off (the
 ``ideal`` preset at the scenario's own rates), with one source on at a time (the figures the
 scenario's own parts have for it), and with everything on (the scenario as written). Each
-source's row is its score minus the all-off score, averaged over seeds.
+source's row is its score minus the all-off score, averaged over seeds. A scenario whose unit
+is calibrated on the rig (``calibration = "rig"``) has each of these units calibrated so, as
+``bench run`` would: a row is then what the source leaves after calibration.
 """
 
 from __future__ import annotations
@@ -12,14 +14,13 @@ import dataclasses
 
 import numpy as np
 
-import sensors
 from reports.summary import outage_phase
 from sensors.profiles import resolve as resolve_profile
 from sensors.settings import Overrides, Parts, SensorSettings
 
 from .cache import Cache
 from .estimators import resolve
-from .pipeline import get_truth, with_seed, with_sensor_phases
+from .pipeline import get_truth, measurements_of, with_seed, with_sensor_phases
 from .scenario import load_scenario
 from .score import score
 
@@ -102,7 +103,7 @@ def attribute(path, estimator_spec: str = "dcm", seeds: int = 3, cache: Cache | 
         for seed in seed_list:
             sc = with_seed(scenario, seed)
             truth = with_sensor_phases(get_truth(sc, cache)[0], sc)
-            meas = sensors.simulate(truth, settings, seed)
+            meas = measurements_of(sc.model_copy(update={"sensors": settings}), truth, cache)
             rows.append(score(truth, meas, run(meas)).values)
         return rows
 

@@ -88,13 +88,22 @@ def get_truth(scenario: Scenario, cache: Cache) -> tuple[Truth, str, bool]:
     return truth, key, True
 
 
+def measurements_of(scenario: Scenario, truth: Truth, cache: Cache) -> Measurements:
+    """The readings the scenario's sensors give of ``truth``, calibrated as the scenario says
+    (``calibration = "rig"``: with the fits of its unit on the rig, whose flight ``cache``
+    holds)."""
+    meas = sensors.simulate(truth, scenario.sensors, scenario.meta.seed)
+    if scenario.sensors.calibration == "rig":
+        meas = rig_calibration.calibrated(meas, *rig_calibration.calibrations_for(scenario, cache))
+    return meas
+
+
 def get_measurements(scenario: Scenario, truth: Truth, truth_key_: str, cache: Cache) -> Measurements:
+    """``measurements_of``, from the cache where they were simulated before."""
     key = measurements_key(scenario, truth_key_)
     meas = cache.get_measurements(key)
     if meas is None:
-        meas = sensors.simulate(truth, scenario.sensors, scenario.meta.seed)
-        if scenario.sensors.calibration == "rig":
-            meas = rig_calibration.calibrated(meas, *rig_calibration.calibrations_for(scenario, cache))
+        meas = measurements_of(scenario, truth, cache)
         cache.put_measurements(key, meas)
     return meas
 

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import pytest
+
 from bench.attribution import SHOWN, attribute, format_attribution
 from bench.cache import Cache
+from bench.pipeline import run_scenario
 from bench.scenario import shipped_scenarios_dir
 
 
@@ -35,3 +38,19 @@ def test_navigating_estimator_shows_position_and_outage_drift(tmp_path):
     assert a.all_off["pos_horizontal_rms_m"] < 0.5 and a.all_off[drift] < 0.5
     assert a.added["GPS noise"]["pos_horizontal_rms_m"] > 0.2
     assert "gps-outage drift_m" in format_attribution(a)
+
+
+def test_a_unit_calibrated_on_the_rig_is_attributed_as_it_is_run(tmp_path):
+    """calibration = "rig": each unit of the attribution is calibrated on the rig as ``bench
+    run`` calibrates the scenario's own, so the all-on row is the run's score, and what the
+    compass and accelerometer calibrations remove adds next to nothing."""
+    scenario = tmp_path / "rig.toml"
+    scenario.write_text((shipped_scenarios_dir() / "smoke-short.toml").read_text() + '\n[sensors]\ncalibration = "rig"\n')
+    cache = Cache(tmp_path / "cache")
+    a = attribute(scenario, "dcm-no-gps", seeds=1, cache=cache)
+    run = run_scenario(scenario, None, cache, ("dcm-no-gps",), record=False)
+    assert a.all_on == pytest.approx({k: run.runs[0].scores.values[k] for k in a.shown}, rel=1e-12)
+    # uncalibrated, hard iron costs degrees of heading and the offset b / g of tilt (above);
+    # the rig's fits leave under 1 % of the iron and a few hundredths of a mg of offset
+    assert abs(a.added["hard iron"]["heading_rms_deg"]) < 0.05
+    assert abs(a.added["accel offset"]["inclination_rms_deg"]) < 0.02
