@@ -383,7 +383,8 @@ def parse_scenario(text: str, source: str, base_dir: Path | None = None) -> Scen
             else:
                 shown = f" (value {value!r})"
             msg = err["msg"].removeprefix("Value error, ")
-            where = f"{_format_loc(loc)}: " if loc else ""
+            # a table's own check (the sensors') names its field in full already
+            where = f"{_format_loc(loc)}: " if loc and not msg.startswith(f"{_format_loc(loc)}.") else ""
             lines.append(f"{source}: {where}{msg}{shown}")
         raise ScenarioError("\n".join(lines)) from None
 
