@@ -89,7 +89,10 @@ def test_every_error_in_one_pass():
         (("", '[gates.phases.turn-9]\ntotal_rms_deg = 3.0\n'), "gates.phases.turn-9.total_rms_deg: no phase 'turn-9' in the timeline"),
         # 16. a native script beside a timeline
         (("", '[vehicle]\njsbsim_script = "scripts/c1723.xml"\n'), "vehicle.jsbsim_script flies its own initial state and events"),
-        # 17. a sensor figure out of range, named once with its table
+        # 17. a number that is not finite (TOML has nan and inf), wherever it is
+        (("", '[environment]\nwind_ned_m_s = [nan, 0.0, 0.0]\n'), "bad.toml: environment.wind_ned_m_s[0]: Input should be a finite number (value nan)"),
+        (("heading_deg = 90", "heading_deg = inf"), "bad.toml: initial.heading_deg: Input should be a finite number (value inf)"),
+        # 18. a sensor figure out of range, named once with its table
         (("", '[sensors]\nimu_rate_hz = -5\n'), "bad.toml: sensors.imu_rate_hz = -5.0: must be >= 0"),
     ],
 )
