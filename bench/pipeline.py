@@ -24,7 +24,7 @@ from . import autopilot, jsbsim_backend, mujoco_backend, rig_calibration
 from .cache import Cache, key_of, source_digest
 from .estimators import code_key, resolve
 from .replay_backend import ReplayError, fly_replay, resolve_data_path
-from .scenario import Scenario, ScenarioError, load_scenario
+from .scenario import Scenario, load_scenario
 from .score import AttitudeErrors, errors_of, score
 
 
