@@ -258,7 +258,8 @@ def _parse_overrides(base: str, text: str) -> dict[str, float | MagCalibration |
             continue
         if not sep or key not in fields:
             keys = ", ".join(sorted(fields | set(CALIBRATIONS)))
-            raise EstimatorError(f"estimator {base}: override {item!r} is not KEY=VALUE with KEY one of {keys}")
+            what = "is not KEY=VALUE" if not sep else f"names no setting ({key!r})"
+            raise EstimatorError(f"estimator {base}: override {item!r} {what}; the settings are {keys}")
         try:
             out[key] = float(value)
         except ValueError:

@@ -45,8 +45,10 @@ def test_a_registered_callable_is_scored_side_by_side(tmp_path, capsys):
 def test_unknown_names_and_bad_overrides_are_named():
     with pytest.raises(EstimatorError, match="unknown estimator 'nope'"):
         resolve("nope")
-    with pytest.raises(EstimatorError, match="override 'kp=1' is not KEY=VALUE with KEY one of"):
+    with pytest.raises(EstimatorError, match=r"override 'kp=1' names no setting \('kp'\); the settings are accel_"):
         resolve("dcm:kp=1")
+    with pytest.raises(EstimatorError, match="override 'gravity_kp_per_s' is not KEY=VALUE; the settings are"):
+        resolve("dcm:gravity_kp_per_s")
     with pytest.raises(EstimatorError, match=r"'vqf' takes only the calibration overrides \(imu_calibration, "
                        r"mag_calibration\), not gravity_kp_per_s"):
         resolve("vqf:gravity_kp_per_s=1")
