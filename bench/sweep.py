@@ -51,15 +51,28 @@ def _dcm_fields() -> list[str]:
     return [f.name for f in dataclasses.fields(estimator.DcmConfig)]
 
 
+def _number(text: str, what: str, kind=float):
+    try:
+        return kind(text)
+    except ValueError:
+        raise ValueError(f"{what} {text!r} is not {'a whole number' if kind is int else 'a number'}") from None
+
+
 def _values(spec: str) -> list[float]:
     if ":" in spec:
         log = spec.startswith("log:")
-        start, stop, n = spec.removeprefix("log:").split(":")
-        n_i = int(n)
+        parts = spec.removeprefix("log:").split(":")
+        if len(parts) != 3:
+            raise ValueError(f"{spec!r} is not START:STOP:N")
+        start, stop, n = parts
+        n_i = _number(n, "N", int)
         if n_i < 2:
             raise ValueError("N must be at least 2")
-        return (np.geomspace if log else np.linspace)(float(start), float(stop), n_i).tolist()
-    return [float(v) for v in spec.split(",")]
+        lo, hi = _number(start, "START"), _number(stop, "STOP")
+        if log and not lo * hi > 0:
+            raise ValueError("a log: sweep needs START and STOP of one sign, neither zero")
+        return (np.geomspace if log else np.linspace)(lo, hi, n_i).tolist()
+    return [_number(v, "value") for v in spec.split(",")]
 
 
 def parse_sweep(text: str) -> tuple[str, list[Value]]:

@@ -22,10 +22,21 @@ def test_parse_linear_log_and_listed_grids():
     assert len(grid) == 4 and grid[0][1] == "dcm:gravity_kp_per_s=0.1,heading_kp_per_s=0.3"
 
 
-@pytest.mark.parametrize("bad", ["kp=1:2:3", "gravity_kp_per_s=1:2", "gravity_kp_per_s=a,b", "gravity_kp_per_s=1:2:1"])
-def test_bad_sweeps_are_named(bad):
-    with pytest.raises(SweepError, match="--sweep"):
+@pytest.mark.parametrize(
+    ("bad", "says"),
+    [
+        ("kp=1:2:3", "kp is not a DcmConfig field"),
+        ("gravity_kp_per_s=1:2", "'1:2' is not START:STOP:N"),
+        ("gravity_kp_per_s=a,b", "value 'a' is not a number"),
+        ("gravity_kp_per_s=1:2:1", "N must be at least 2"),
+        ("gravity_kp_per_s=0.1:0.2:x", "N 'x' is not a whole number"),
+        ("gravity_kp_per_s=log:0:1:3", "a log: sweep needs START and STOP of one sign, neither zero"),
+    ],
+)
+def test_bad_sweeps_are_named(bad, says):
+    with pytest.raises(SweepError, match="--sweep") as err:
         parse_sweep(bad)
+    assert says in str(err.value)
 
 
 def test_sweep_reports_the_setting_with_the_lowest_mean_and_plots_it(tmp_path, capsys):
