@@ -711,6 +711,21 @@ static bool course_error(const dcm_state *state, double t_meas, const dcm_real v
  * interval T against the integrated specific force: reference dv_gps - g T, measurement
  * integral of R f over the same interval. Centripetal and linear accelerations are in both,
  * so their cross product is the attitude error alone (Premerlani's acceleration from GPS). */
+/* In a sustained turn (as the gravity reference's turn trust counts one) GPS sees heading, in
+ * the direction of the centripetal acceleration, while a compass whose iron the online
+ * learner has not learnt across the turn (the offset's two directions a turn about one axis
+ * shows) can be degrees off: an uncalibrated one's hard iron. Its heading error, taken as
+ * tilt, would become a tilt error of that error x tan(bank) (a 45 deg bank: the whole
+ * error), and one about nearly the field's own direction, which the compass then cannot see
+ * once its iron is learnt. Not in start-up, which finds the gyro offset, and not with the
+ * learner off (mag_iron_memory_s 0), which says the compass is calibrated. */
+static bool compass_unproven(const dcm_state *state)
+{
+    return !state->diag.in_startup && state->settings.mag_iron_memory_s > DCM_REAL(0) &&
+           dcm_dot3(state->turn_rate_lp_rad_s, state->turn_rate_lp_rad_s) > state->turn_trust_rate2 &&
+           dcm_iron_learnt_directions(&state->mag_iron) < 2;
+}
+
 static void gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3], const dcm_real vel_ins[3], dcm_real T)
 {
     const dcm_settings *s = &state->settings;
@@ -749,10 +764,9 @@ static void gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3],
      * is taken. In a steady turn a heading error shifts the horizontal specific force
      * sideways just as a tilt about its direction does; tilt is known from straight flight
      * (GPS sees all of it there), so the shift is taken as heading, and a large initial
-     * heading error does not become a tilt error. (With a magnetometer, taking a share of it
-     * as heading as well made the two heading references fight on the bench's uncalibrated
-     * hard iron.) */
-    dcm_real share = mag_recent ? DCM_REAL(0) : DCM_REAL(1);
+     * heading error does not become a tilt error. So too with a compass not yet proven in
+     * this turn (compass_unproven). */
+    dcm_real share = !mag_recent || compass_unproven(state) ? DCM_REAL(1) : DCM_REAL(0);
     dcm_real heading = DCM_REAL(0);
     if (share > DCM_REAL(0) && nrh > TINY && nmh > TINY && (wh > DCM_REAL(0) || unknown)) {
         dcm_real inv_h = DCM_REAL(1) / (nrh * nmh);
@@ -818,9 +832,10 @@ static void gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3],
      * sums to nothing only if every fix is summed. Gating fix by fix on the noisy error drops
      * some and lets the rest random-walk the offset (0.05 m/s of GPS velocity noise: 0.3-1.2
      * deg of tilt RMS in straight flight over six noise draws, against 0.08-0.09 gated on the
-     * low-passed error). Without a magnetometer the heading part is left out (though it counts
-     * in the gate: while the heading is still being found, as the crab angle in a turn, tilt
-     * is not learnt either): GPS heading comes and goes with the acceleration, and learnt
+     * low-passed error). Where GPS takes heading first (without a magnetometer, or with one
+     * not yet proven in the turn) the heading part is left out, though it counts in the gate
+     * (while the heading is still being found, as the crab angle in a turn, tilt is not
+     * learnt either): GPS heading comes and goes with the acceleration, and learnt
      * into the offset it drives the rotation about the specific force that a turn hides (the
      * synthetic 45 deg turn with that noise: 1.9-5.2 deg of tilt RMS, 0.04-0.16 without). */
     dcm_real *elp = state->gps_error_lp_rad;
@@ -829,8 +844,8 @@ static void gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3],
     }
     if (state->spin2_rad2_s2 <= state->spin_integral_limit2 && dcm_norm3(elp) < s->integral_error_limit_rad) {
         dcm_real learn[3] = {eb[0], eb[1], eb[2]};
-        if (!mag_recent) {
-            /* Without a magnetometer nothing observes the turn's hidden rotation, and in a
+        if (share > DCM_REAL(0)) {
+            /* Then no trusted compass observes the turn's hidden rotation, and in a
              * sustained turn an error fixed in body axes (an accelerometer offset, seen as
              * tilt) is held only by a gyro offset of turn rate x that error: the tilt part
              * learns less the faster the vehicle turns, as the plain gravity reference is

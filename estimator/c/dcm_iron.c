@@ -270,16 +270,29 @@ static void symmetric_eigen3(const dcm_real A_in[3][3], dcm_real w[3], dcm_real 
  * through) and the offset is solved for along the excited directions only, given it; along
  * the others it too is held. Nothing learnt is dropped when the motion changes. Returns
  * false when nothing could be solved for. */
-static bool solve_excited(const dcm_iron *iron, dcm_real x[N], bool *soft)
+/* The offset's information: its eigenvalues w (V the directions, columns) and the largest. */
+static dcm_real offset_information(const dcm_iron *iron, dcm_real w[3], dcm_real V[3][3])
 {
-    dcm_real C[3][3], w[3], V[3][3];
+    dcm_real C[3][3];
     for (int i = 0; i < 3; i++) {
         for (int j = 0; j < 3; j++) {
             C[i][j] = iron->info[5 + i][5 + j];
         }
     }
     symmetric_eigen3((const dcm_real(*)[3])C, w, V);
-    dcm_real w_max = w[0] > w[1] ? (w[0] > w[2] ? w[0] : w[2]) : (w[1] > w[2] ? w[1] : w[2]);
+    return w[0] > w[1] ? (w[0] > w[2] ? w[0] : w[2]) : (w[1] > w[2] ? w[1] : w[2]);
+}
+
+/* A direction of the offset is learnt (see EXCITED and MIN_INFO). */
+static bool learnt(dcm_real w, dcm_real w_max)
+{
+    return w >= EXCITED * w_max && w >= MIN_INFO;
+}
+
+static bool solve_excited(const dcm_iron *iron, dcm_real x[N], bool *soft)
+{
+    dcm_real w[3], V[3][3];
+    dcm_real w_max = offset_information(iron, w, V);
     dcm_real w_min = w[0] < w[1] ? (w[0] < w[2] ? w[0] : w[2]) : (w[1] < w[2] ? w[1] : w[2]);
     /* The prior's floor follows the information's scale: a fixed one would vanish in float. */
     dcm_real trace = DCM_REAL(0);
@@ -291,7 +304,7 @@ static bool solve_excited(const dcm_iron *iron, dcm_real x[N], bool *soft)
     for (int j = 0; j < N; j++) {
         prior[j] = iron->residual_ms / (j < 5 ? SOFT_IRON_SPREAD2 : HARD_IRON_SPREAD2) + floor;
     }
-    *soft = w_min >= EXCITED * w_max && w_min >= MIN_INFO;
+    *soft = learnt(w_min, w_max);
     if (*soft && solve((const dcm_real(*)[N])iron->info, prior, iron->rhs, x)) {
         return true;
     }
@@ -308,7 +321,7 @@ static bool solve_excited(const dcm_iron *iron, dcm_real x[N], bool *soft)
         x[j] = iron->solution[j];
     }
     for (int k = 0; k < 3; k++) {
-        if (!(w[k] >= EXCITED * w_max) || !(w[k] >= MIN_INFO)) {
+        if (!learnt(w[k], w_max)) {
             continue;
         }
         dcm_real held = V[0][k] * x[5] + V[1][k] * x[6] + V[2][k] * x[7];
@@ -439,6 +452,13 @@ void dcm_iron_observe(dcm_iron *iron, double t_s, const dcm_real m_uT[3], const 
     }
     iron->soft_applied = soft;
     take_solution(iron);
+}
+
+int dcm_iron_learnt_directions(const dcm_iron *iron)
+{
+    dcm_real w[3], V[3][3];
+    dcm_real w_max = offset_information(iron, w, V);
+    return learnt(w[0], w_max) + learnt(w[1], w_max) + learnt(w[2], w_max);
 }
 
 void dcm_iron_correct(const dcm_iron *iron, const dcm_real m_uT[3], dcm_real corrected_uT[3])

@@ -35,6 +35,11 @@ static inline void dcm_iron_lose_anchor(dcm_iron *iron)
 void dcm_iron_observe(dcm_iron *iron, double t_s, const dcm_real m_uT[3], const dcm_real f_m_s2[3], dcm_real gravity_m_s2,
                       dcm_real memory_s, dcm_real min_turn_rad);
 
+/* How many directions of the offset the pairs so far have learnt (0-3): a vehicle that turns
+ * about one axis learns the two across it, which are what its heading depends on. Old pairs
+ * fade, and with them what was learnt. */
+int dcm_iron_learnt_directions(const dcm_iron *iron);
+
 /* corrected = matrix m - offset: the field with hard and soft iron taken off. */
 void dcm_iron_correct(const dcm_iron *iron, const dcm_real m_uT[3], dcm_real corrected_uT[3]);
 

@@ -89,6 +89,27 @@ def test_gps_tilt_holds_inclination_in_sustained_45_deg_turn():
     assert plain.vel_ned_m_s is None
 
 
+def test_an_uncalibrated_compass_does_not_tilt_a_gps_aided_turn():
+    """Hard iron turns the compass's heading 9.4 deg off before the turn. In the 45 deg bank,
+    taken as tilt, that error became a tilt of about as much (tan 45 = 1: 4.4 deg at most
+    measured, 3.6 RMS in the first 15 s of the turn); while the online learner has not yet
+    learnt the iron across the turn, GPS takes the mismatch as heading, and once it has, the
+    corrected compass holds heading."""
+    t, R, gyro, f, mag, pos, vel = _flight(150.0, 45.0)
+    gps_t, gps_p, gps_v = _gps(t, pos, vel)
+    est = estimator.replay(t, gyro, f, mag_t_s=t, mag_uT=mag + [6.0, -4.0, 3.0], gps_t_s=gps_t,
+                           gps_pos_ned_m=gps_p, gps_vel_ned_m_s=gps_v, config=_config())
+    incl = _inclination_deg(est.R_body_to_ned, R)
+    heading = np.degrees(np.abs(heading_error_rad(est.R_body_to_ned, R)))
+    level, turn, late = t < 30.0, t > 35.0, t > 80.0
+    assert heading[level & (t > 20.0)].mean() > 8.0  # the iron's error, before any turn shows it
+    # measured 0.74 deg at most (0.55 RMS over the turn's first 15 s): a tenth of the heading
+    # error, against its whole as tilt
+    assert incl[turn].max() < 1.0
+    # the iron learnt in the turn: heading within a few tenths (measured 0.10 mean)
+    assert heading[late].mean() < 0.5
+
+
 def test_one_hz_receiver_with_jitter_feeds_tilt_every_fix():
     """A 1 Hz receiver's fixes arrive with jitter (+-50 ms here, as host timestamps of a serial
     stream): every interval must still count, or the tilt falls back to gravity between the
