@@ -707,10 +707,6 @@ static bool course_error(const dcm_state *state, double t_meas, const dcm_real v
     return true;
 }
 
-/* Tilt (and, without a magnetometer, heading) from the change of GPS velocity over the fix
- * interval T against the integrated specific force: reference dv_gps - g T, measurement
- * integral of R f over the same interval. Centripetal and linear accelerations are in both,
- * so their cross product is the attitude error alone (Premerlani's acceleration from GPS). */
 /* In a sustained turn (as the gravity reference's turn trust counts one) GPS sees heading, in
  * the direction of the centripetal acceleration, while a compass whose iron the online
  * learner has not learnt across the turn (the offset's two directions a turn about one axis
@@ -726,6 +722,10 @@ static bool compass_unproven(const dcm_state *state)
            dcm_iron_learnt_directions(&state->mag_iron) < 2;
 }
 
+/* Tilt (and heading, without a trusted compass) from the change of GPS velocity over the fix
+ * interval T against the integrated specific force: reference dv_gps - g T, measurement
+ * integral of R f over the same interval. Centripetal and linear accelerations are in both,
+ * so their cross product is the attitude error alone (Premerlani's acceleration from GPS). */
 static void gps_attitude(dcm_state *state, double t_meas, const dcm_real vel[3], const dcm_real vel_ins[3], dcm_real T)
 {
     const dcm_settings *s = &state->settings;

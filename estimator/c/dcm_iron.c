@@ -260,16 +260,6 @@ static void symmetric_eigen3(const dcm_real A_in[3][3], dcm_real w[3], dcm_real 
     }
 }
 
-/* The offset's block of the information, sum over pairs of 2 (1 - cos turn) (I - n n^T) for
- * turn axes n, tells which directions the turns have excited: the offset along an axis the
- * body only turned about is not seen at all, and barely so where the axis wobbled (an
- * aircraft's turns, a multirotor's yaw spins), where gyro errors then outweigh it. So:
- * every eigenvalue at least EXCITED of the largest (and MIN_INFO): the whole model, hard
- * and soft iron. Otherwise (or should that system fail) the soft iron is held where it was
- * (with one axis turned about, the readings lie on a circle, which many ellipsoids pass
- * through) and the offset is solved for along the excited directions only, given it; along
- * the others it too is held. Nothing learnt is dropped when the motion changes. Returns
- * false when nothing could be solved for. */
 /* The offset's information: its eigenvalues w (V the directions, columns) and the largest. */
 static dcm_real offset_information(const dcm_iron *iron, dcm_real w[3], dcm_real V[3][3])
 {
@@ -289,6 +279,16 @@ static bool learnt(dcm_real w, dcm_real w_max)
     return w >= EXCITED * w_max && w >= MIN_INFO;
 }
 
+/* The offset's block of the information, sum over pairs of 2 (1 - cos turn) (I - n n^T) for
+ * turn axes n, tells which directions the turns have excited: the offset along an axis the
+ * body only turned about is not seen at all, and barely so where the axis wobbled (an
+ * aircraft's turns, a multirotor's yaw spins), where gyro errors then outweigh it. So:
+ * every eigenvalue at least EXCITED of the largest (and MIN_INFO): the whole model, hard
+ * and soft iron. Otherwise (or should that system fail) the soft iron is held where it was
+ * (with one axis turned about, the readings lie on a circle, which many ellipsoids pass
+ * through) and the offset is solved for along the excited directions only, given it; along
+ * the others it too is held. Nothing learnt is dropped when the motion changes. Returns
+ * false when nothing could be solved for. */
 static bool solve_excited(const dcm_iron *iron, dcm_real x[N], bool *soft)
 {
     dcm_real w[3], V[3][3];
