@@ -713,11 +713,20 @@ static bool course_error(const dcm_state *state, double t_meas, const dcm_real v
  * shows) can be degrees off: an uncalibrated one's hard iron. Its heading error, taken as
  * tilt, would become a tilt error of that error x tan(bank) (a 45 deg bank: the whole
  * error), and one about nearly the field's own direction, which the compass then cannot see
- * once its iron is learnt. Not in start-up, which finds the gyro offset, and not with the
- * learner off (mag_iron_memory_s 0), which says the compass is calibrated. */
+ * once its iron is learnt. Not in start-up, which finds the gyro offset, and not where the
+ * settings say the compass is calibrated: a calibration in them, or the learner off
+ * (mag_iron_memory_s 0). */
 static bool compass_unproven(const dcm_state *state)
 {
-    return !state->diag.in_startup && state->settings.mag_iron_memory_s > DCM_REAL(0) &&
+    const dcm_settings *s = &state->settings;
+    bool calibrated = s->mag_iron_memory_s <= DCM_REAL(0);
+    for (int i = 0; i < 3; i++) {
+        calibrated = calibrated || s->mag_hard_iron_uT[i] != DCM_REAL(0);
+        for (int j = 0; j < 3; j++) {
+            calibrated = calibrated || s->mag_soft_iron_matrix[i][j] != (i == j ? DCM_REAL(1) : DCM_REAL(0));
+        }
+    }
+    return !calibrated && !state->diag.in_startup &&
            dcm_dot3(state->turn_rate_lp_rad_s, state->turn_rate_lp_rad_s) > state->turn_trust_rate2 &&
            dcm_iron_learnt_directions(&state->mag_iron) < 2;
 }
