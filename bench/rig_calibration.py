@@ -65,7 +65,7 @@ def calibrated(meas: Measurements, mag: MagCalibration, imu: imucal.ImuCalibrati
         "injected_gyro_bias_rad_s": biases.gyro_rad_s,
     }
     if meas.injected_mag_offset_uT is not None:
-        changes["injected_mag_offset_uT"] = (meas.injected_mag_offset_uT - mag.hard_iron_uT) @ W.T
+        changes["injected_mag_offset_uT"] = mag.apply(meas.injected_mag_offset_uT)
     inj = dict(meas.meta.get("injected", {}))
     if "accel_gain_matrix" in inj:
         inj.update(
@@ -78,7 +78,7 @@ def calibrated(meas: Measurements, mag: MagCalibration, imu: imucal.ImuCalibrati
         )
     if "mag_hard_iron_uT" in inj:
         inj.update(
-            mag_hard_iron_uT=(W @ (np.asarray(inj["mag_hard_iron_uT"]) - mag.hard_iron_uT)).tolist(),
+            mag_hard_iron_uT=mag.apply(inj["mag_hard_iron_uT"]).tolist(),
             mag_soft_iron=(W @ np.asarray(inj["mag_soft_iron"])).tolist(),
             mag_interference_uT_full_throttle=(W @ np.asarray(inj["mag_interference_uT_full_throttle"])).tolist(),
         )
