@@ -14,6 +14,7 @@ The flight's own Truth is never used: the rig's motion is its encoders'.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import sys
 
 import numpy as np
@@ -27,11 +28,17 @@ RIG_SCENARIO = "rig-gimbal.toml"
 CODE = (sys.modules[__name__], imucal, magcal)  # what calibrated Measurements depend on besides the flight
 
 
-def rig_scenario(scenario):
-    """The shipped gimbal programme flown with ``scenario``'s sensor unit at its place."""
+@functools.lru_cache(maxsize=1)
+def _shipped_rig():
+    """The shipped gimbal programme's scenario, parsed once (a Scenario is immutable)."""
     from .scenario import load_scenario, shipped_scenarios_dir
 
-    rig = load_scenario(shipped_scenarios_dir() / RIG_SCENARIO)[0]
+    return load_scenario(shipped_scenarios_dir() / RIG_SCENARIO)[0]
+
+
+def rig_scenario(scenario):
+    """The shipped gimbal programme flown with ``scenario``'s sensor unit at its place."""
+    rig = _shipped_rig()
     place = {"lat_deg": scenario.initial.lat_deg, "lon_deg": scenario.initial.lon_deg, "alt_m": scenario.initial.alt_m}
     return rig.model_copy(update={
         "meta": rig.meta.model_copy(update={"seed": scenario.meta.seed}),
