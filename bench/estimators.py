@@ -52,9 +52,9 @@ def run_dcm(
 ) -> Estimate:
     """The DCM estimator, told only what a user would configure (the local declination, a
     magnetometer calibration, an IMU calibration its sensor driver applies; the GPS delay
-    stays the receiver-class default, never the true one in meta), and where the field came from the world magnetic model (a simulation, not
-    a recording's readings at rest) the model's magnitude and inclination, as a flight
-    controller holds them for its position."""
+    stays the receiver-class default, never the true one in meta), and where the field came
+    from the world magnetic model (a simulation, not a recording's readings at rest) the
+    model's magnitude and inclination, as a flight controller holds them for its position."""
     model = {}
     if "earth_field_from" not in meas.meta:
         field = np.asarray(meas.meta["earth_field_ned_uT"], dtype=float)
