@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -59,9 +60,11 @@ def _flight(name: str, seed: int, cache: Cache, profile: str | None = None) -> t
     return _fly(_scenario(name, seed, profile), cache)
 
 
+@functools.cache
 def _rig_calibrations(name: str, seed: int, cache: Cache, profile: str | None = None) -> tuple[MagCalibration, imucal.ImuCalibration]:
     """The calibrations ``bench calibrate`` fits on the rig's gimbal programme for the unit
-    that flies ``name`` with ``seed`` (``[sensors] calibration = "rig"`` fits the same)."""
+    that flies ``name`` with ``seed`` (``[sensors] calibration = "rig"`` fits the same);
+    fitted once per unit, as the tables below share them."""
     return calibrations_for(_scenario(name, seed, profile), cache)
 
 
