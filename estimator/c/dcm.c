@@ -1510,6 +1510,12 @@ void dcm_update_mag(dcm_state *state, double t_s, const dcm_real mag_raw_uT[3])
         trust = DCM_REAL(0);
         d->heading_rejections++;
     }
+    /* A compass not yet proven in this turn yields to GPS as far as GPS takes heading (see
+     * compass_unproven): held against GPS, its heading error would pull the other way, and
+     * the two references' disagreement, learnt as offset, tilts the turn. */
+    if (state->gps_tilt_active > DCM_REAL(0) && compass_unproven(state)) {
+        trust *= DCM_REAL(1) - d->gps_heading_weight;
+    }
     d->heading_trust = trust;
     if (!(trust > DCM_REAL(0)) || !(dt > DCM_REAL(0))) {
         return;

@@ -93,8 +93,8 @@ def test_an_uncalibrated_compass_does_not_tilt_a_gps_aided_turn():
     """Hard iron turns the compass's heading 9.4 deg off before the turn. In the 45 deg bank,
     taken as tilt, that error became a tilt of about as much (tan 45 = 1: 4.4 deg at most
     measured, 3.6 RMS in the first 15 s of the turn); while the online learner has not yet
-    learnt the iron across the turn, GPS takes the mismatch as heading, and once it has, the
-    corrected compass holds heading."""
+    learnt the iron across the turn, GPS takes the mismatch as heading and the compass yields
+    to it, and once the iron is learnt, the corrected compass holds heading."""
     t, R, gyro, f, mag, pos, vel = _flight(150.0, 45.0)
     gps_t, gps_p, gps_v = _gps(t, pos, vel)
     est = estimator.replay(t, gyro, f, mag_t_s=t, mag_uT=mag + [6.0, -4.0, 3.0], gps_t_s=gps_t,
@@ -103,10 +103,10 @@ def test_an_uncalibrated_compass_does_not_tilt_a_gps_aided_turn():
     heading = np.degrees(np.abs(heading_error_rad(est.R_body_to_ned, R)))
     level, turn, late = t < 30.0, t > 35.0, t > 80.0
     assert heading[level & (t > 20.0)].mean() > 8.0  # the iron's error, before any turn shows it
-    # measured 0.74 deg at most (0.55 RMS over the turn's first 15 s): a tenth of the heading
-    # error, against its whole as tilt
+    # measured 0.61 deg at most (0.42 RMS over the turn's first 15 s): a fifteenth of the
+    # heading error, against its whole as tilt (0.74 with the compass held against GPS)
     assert incl[turn].max() < 1.0
-    # the iron learnt in the turn: heading within a few tenths (measured 0.10 mean)
+    # the iron learnt in the turn: heading within a few tenths (measured 0.05 mean)
     assert heading[late].mean() < 0.5
 
 
