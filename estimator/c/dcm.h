@@ -311,6 +311,7 @@ typedef struct {
     double solved_t_s;                /* when the correction was last solved for (after a pair) */
     bool have_anchor;
     bool soft_applied;                /* the turns spanned every axis: soft iron learnt too */
+    uint8_t learnt_directions;        /* of the offset, counted as each pair comes in (0-3) */
     uint32_t pairs, rejected_pairs;
 } dcm_iron;
 

@@ -279,6 +279,14 @@ static bool learnt(dcm_real w, dcm_real w_max)
     return w >= EXCITED * w_max && w >= MIN_INFO;
 }
 
+/* How many of the offset's directions are learnt; they change only as a pair comes in. */
+static uint8_t count_learnt(const dcm_iron *iron)
+{
+    dcm_real w[3], V[3][3];
+    dcm_real w_max = offset_information(iron, w, V);
+    return (uint8_t)(learnt(w[0], w_max) + learnt(w[1], w_max) + learnt(w[2], w_max));
+}
+
 /* The offset's block of the information, sum over pairs of 2 (1 - cos turn) (I - n n^T) for
  * turn axes n, tells which directions the turns have excited: the offset along an axis the
  * body only turned about is not seen at all, and barely so where the axis wobbled (an
@@ -432,6 +440,7 @@ void dcm_iron_observe(dcm_iron *iron, double t_s, const dcm_real m_uT[3], const 
         }
     }
     iron->pairs++;
+    iron->learnt_directions = count_learnt(iron);
     /* the first pair is always solved for; from the second on, solved_t_s holds */
     if (iron->pairs > 1 && t_s >= iron->solved_t_s && t_s - iron->solved_t_s < SOLVE_INTERVAL_S) {
         return;
@@ -456,9 +465,7 @@ void dcm_iron_observe(dcm_iron *iron, double t_s, const dcm_real m_uT[3], const 
 
 int dcm_iron_learnt_directions(const dcm_iron *iron)
 {
-    dcm_real w[3], V[3][3];
-    dcm_real w_max = offset_information(iron, w, V);
-    return learnt(w[0], w_max) + learnt(w[1], w_max) + learnt(w[2], w_max);
+    return iron->learnt_directions;
 }
 
 void dcm_iron_correct(const dcm_iron *iron, const dcm_real m_uT[3], dcm_real corrected_uT[3])
