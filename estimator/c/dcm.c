@@ -203,6 +203,14 @@ bool dcm_init(dcm_state *state, const dcm_settings *settings)
     state->spin_integral_limit2 = s->spin_integral_limit_rad_s * s->spin_integral_limit_rad_s;
     state->rejection_spin_limit2 = s->rejection_spin_limit_rad_s * s->rejection_spin_limit_rad_s;
     state->turn_trust_rate2 = s->turn_trust_rate_rad_s * s->turn_trust_rate_rad_s;
+    state->compass_calibrated = s->mag_iron_memory_s <= DCM_REAL(0);
+    for (int i = 0; i < 3; i++) {
+        state->compass_calibrated = state->compass_calibrated || s->mag_hard_iron_uT[i] != DCM_REAL(0);
+        for (int j = 0; j < 3; j++) {
+            state->compass_calibrated = state->compass_calibrated ||
+                                        s->mag_soft_iron_matrix[i][j] != (i == j ? DCM_REAL(1) : DCM_REAL(0));
+        }
+    }
     state->cos_recovery_angle = dcm_cos(s->recovery_angle_rad);
     state->cos_integral_limit = s->integral_error_limit_rad >= DCM_REAL(3.14159265358979)
                                     ? DCM_REAL(-2)
@@ -718,15 +726,7 @@ static bool course_error(const dcm_state *state, double t_meas, const dcm_real v
  * (mag_iron_memory_s 0). */
 static bool compass_unproven(const dcm_state *state)
 {
-    const dcm_settings *s = &state->settings;
-    bool calibrated = s->mag_iron_memory_s <= DCM_REAL(0);
-    for (int i = 0; i < 3; i++) {
-        calibrated = calibrated || s->mag_hard_iron_uT[i] != DCM_REAL(0);
-        for (int j = 0; j < 3; j++) {
-            calibrated = calibrated || s->mag_soft_iron_matrix[i][j] != (i == j ? DCM_REAL(1) : DCM_REAL(0));
-        }
-    }
-    return !calibrated && !state->diag.in_startup &&
+    return !state->compass_calibrated && !state->diag.in_startup &&
            dcm_dot3(state->turn_rate_lp_rad_s, state->turn_rate_lp_rad_s) > state->turn_trust_rate2 &&
            dcm_iron_learnt_directions(&state->mag_iron) < 2;
 }

@@ -361,6 +361,7 @@ typedef struct {
     dcm_real rest_s;                  /* how long the rest test has held */
     dcm_real cos_integral_limit;
     dcm_real cos_recovery_angle;
+    bool compass_calibrated;          /* the settings carry a calibration, or the learner is off */
     dcm_real mag_disturbed_s;
     dcm_real gravity_error_sin2, gravity_error_cos; /* of the last errors, for the diagnostics */
     dcm_real heading_error_sin, heading_error_cos;
