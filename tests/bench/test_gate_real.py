@@ -21,8 +21,8 @@ def _suite(out, cache, first_seed, seeds, *estimators):
 def test_degraded_configuration_fails_and_default_passes_on_fresh_seeds(tmp_path):
     cache = tmp_path / "cache"
     # Eight baseline seeds: with five, the skewed end-of-run gyro offset error of seeds 100-104
-    # (0.04-0.13 deg/s) made the three fresh ones (0.18-0.20) a regression at alpha / m,
-    # a 0.2 % draw for an unchanged estimator over 40 seeds.
+    # (0.04-0.13 deg/s) made the three fresh ones (0.18-0.20) a regression at alpha / m: an
+    # unlucky draw (0.2 % of five-and-three splits of the same estimator's 40 seeds).
     _suite(tmp_path / "base", cache, 100, 8, "dcm")
     assert main(["baseline", "save", str(tmp_path / "base"), "-o", str(tmp_path / "baseline.json")]) == 0
     # fresh seeds: the default estimator is not worse than its own baseline
