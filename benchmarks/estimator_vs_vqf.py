@@ -14,8 +14,11 @@ each and the ratios, on two data sets of about two million IMU samples:
    and track carried on from the last, as ``bench run`` passes them to the DCM. VQF gets the
    magnetometer sample-and-held at the IMU's times, as the bench feeds it.
 
-Then the first call of the DCM's 9-axis replay and of ``VQF.updateBatch``, each in a fresh
-process: what a user replaying one log pays, in output memory the process has never touched.
+Repeated calls in one process write into the output memory of results already freed
+(``estimator.output_memory``), as the calls of a suite or a sweep do; VQF's outputs are new
+numpy arrays each time. Then the first call of the DCM's 9-axis replay and of
+``VQF.updateBatch``, each in a fresh process: what a user replaying one log pays, in output
+memory the process has never touched.
 
 Run: .venv/bin/python benchmarks/estimator_vs_vqf.py [--samples 2000000] [--repeat 3] [--cache-dir build/cache]
 """

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import mmap
-
 import numpy as np
 
 from contracts import Estimate
 
 from .config import DcmConfig
 from .native import native_module
+from .output_memory import float64_array
 
 
 def _samples(name: str, value, width: int | None) -> np.ndarray:
@@ -53,25 +52,6 @@ def sensor_to_body(axes) -> np.ndarray:
     if not (np.allclose(A @ A.T, np.eye(3), atol=1e-9) and np.linalg.det(A) > 0):
         raise ValueError(f"axes {axes!r} are not a right-handed rotation")
     return A
-
-
-# numpy asks the kernel for transparent huge pages from this size on (its allocator's rule).
-_HUGE_PAGE_BYTES = 1 << 22
-
-
-def _output(shape: tuple[int, ...]) -> np.ndarray:
-    """A float64 array for the replay to fill. Below 4 MiB as numpy gives it; from there, on
-    POSIX, in private anonymous memory of its own on plain pages: numpy would ask for huge
-    pages, and the first touch of huge pages new to the process can be slow (on a 2-core
-    virtual machine, ``benchmarks/estimator_vs_vqf.py``: a process's first replay of 2 million
-    samples took 1.5 s on them and 0.5 s on plain pages, a repeat 0.4 s on huge pages). A long
-    log is usually replayed once. The pages are faulted in by the one mapping call where Linux
-    offers it (``MAP_POPULATE``): cheaper than a fault per page as the replay first writes it."""
-    count = int(np.prod(shape))
-    if 8 * count < _HUGE_PAGE_BYTES or not hasattr(mmap, "MAP_PRIVATE"):
-        return np.empty(shape)
-    memory = mmap.mmap(-1, 8 * count, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS | getattr(mmap, "MAP_POPULATE", 0))
-    return np.frombuffer(memory, dtype=np.float64, count=count).reshape(shape)
 
 
 def _same_length(names: tuple[str, ...], arrays: tuple[np.ndarray, ...]) -> None:
@@ -152,15 +132,15 @@ def replay(
             mag = np.ascontiguousarray(mag @ A.T)
 
     n = len(imu_t)
-    out_R = _output((n, 3, 3))
-    out_q = _output((n, 4))
-    out_euler = _output((n, 3))
-    out_bias = _output((n, 3))
-    out_trace = _output((n, len(_ALL_TRACE_NAMES))) if _trace else None
-    out_vel = _output((n, 3)) if aided else None
-    out_pos = _output((n, 3)) if aided else None
-    out_accel_offset = _output((n, 3)) if aided else None
-    t_s = _output((n,))
+    out_R = float64_array((n, 3, 3))
+    out_q = float64_array((n, 4))
+    out_euler = float64_array((n, 3))
+    out_bias = float64_array((n, 3))
+    out_trace = float64_array((n, len(_ALL_TRACE_NAMES))) if _trace else None
+    out_vel = float64_array((n, 3)) if aided else None
+    out_pos = float64_array((n, 3)) if aided else None
+    out_accel_offset = float64_array((n, 3)) if aided else None
+    t_s = float64_array((n,))
     t_s[:] = imu_t
     diagnostics = core.replay(
         config.as_dict(), imu_t, gyro, accel, mag_t, mag, out_R, out_q, out_euler, out_bias, out_trace,

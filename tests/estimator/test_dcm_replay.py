@@ -74,16 +74,16 @@ def test_outputs_are_consistent_rotations(precision):
 
 
 def test_a_long_replay_fills_its_own_output_memory_as_a_short_one_does():
-    # 100,000 samples: every output array but the time is 4 MiB or more, the size from which
+    # 200,000 samples: every output array but the time is 4 MiB or more, the size from which
     # replay maps memory of its own for it. Spinning about the vertical at rest, gravity sees
     # no error, so the heading follows the gyro exactly: yaw = rate x t, rounding only.
-    n, rate_hz = 100_000, 1000.0
+    n, rate_hz = 200_000, 1000.0
     t = np.arange(n) / rate_hz
     omega = np.array([0.0, 0.0, 0.5])
     R_true = constant_rate(np.eye(3), omega, t)
     est = estimator.replay(t, np.tile(omega, (n, 1)), at_rest_accel(R_true))
-    assert est.R_body_to_ned.nbytes >= 1 << 22 and est.R_body_to_ned.flags.writeable
-    # 1e5 exact rotations, each off by a few EPS: 1e5 x 10 EPS (2e-10 rad) bounds the sum.
+    assert est.gyro_bias_rad_s.nbytes >= 1 << 22 and est.R_body_to_ned.flags.writeable
+    # 2e5 exact rotations, each off by a few EPS: 2e5 x 10 EPS (4e-10 rad) bounds the sum.
     assert angle_error_rad(est.R_body_to_ned, R_true).max() < n * 10 * EPS["double"]
     expected_yaw = np.angle(np.exp(1j * omega[2] * t))
     assert np.abs(est.euler_rpy_rad[:, 2] - expected_yaw).max() < n * 10 * EPS["double"]
@@ -92,6 +92,37 @@ def test_a_long_replay_fills_its_own_output_memory_as_a_short_one_does():
     short = estimator.replay(t[:1000], np.tile(omega, (1000, 1)), at_rest_accel(R_true[:1000]))
     np.testing.assert_array_equal(est.q_wxyz[:1000], short.q_wxyz)
     np.testing.assert_array_equal(est.R_body_to_ned[:1000], short.R_body_to_ned)
+
+
+def test_output_memory_is_used_again_only_once_every_array_on_it_is_gone():
+    # Outputs of 4 MiB and more come from mappings that return to a free list when the last
+    # array on them is freed: a view kept of an Estimate must keep its memory from the next
+    # replay, and memory given back must be filled whole again.
+    n, rate_hz = 200_000, 1000.0  # every output but the time 4 MiB or more
+    t = np.arange(n) / rate_hz
+    R_a = constant_rate(np.eye(3), [0.0, 0.0, 0.5], t)
+    R_b = constant_rate(euler(10, -5, 0), [0.2, -0.1, 0.3], t)
+
+    def fly(R_true, omega):
+        return estimator.replay(t, np.tile(omega, (n, 1)), at_rest_accel(R_true), config=PROPAGATION_ONLY)
+
+    first = fly(R_a, [0.0, 0.0, 0.5])
+    fields = ("R_body_to_ned", "q_wxyz", "euler_rpy_rad", "gyro_bias_rad_s")
+    first_addresses = {getattr(first, f).ctypes.data for f in fields}
+    kept = first.R_body_to_ned[:, 2]  # a view: it alone must keep the memory of all nine columns
+    kept_values = kept.copy()
+    del first
+    second = fly(R_b, [0.2, -0.1, 0.3])
+    # the other three outputs' memory was free, and taken again; the kept one's was not
+    assert any(getattr(second, f).ctypes.data in first_addresses for f in fields)
+    assert not any(np.shares_memory(kept, getattr(second, f)) for f in fields)
+    np.testing.assert_array_equal(kept, kept_values)
+    del kept
+    third = fly(R_b, [0.2, -0.1, 0.3])
+    assert third.R_body_to_ned.ctypes.data in first_addresses  # the first replay's memory, taken again
+    for f in fields:
+        np.testing.assert_array_equal(getattr(third, f), getattr(second, f))
+
 
 def test_level_at_rest_holds_attitude(precision):
     R_true = euler(20, -10, 0)
