@@ -84,5 +84,5 @@ def float64_array(shape: tuple[int, ...]) -> np.ndarray:
     lease = _Lease()
     lease.mapping = mapping
     lease.__array_interface__ = {"shape": tuple(shape), "typestr": _FLOAT64, "data": (mapping.address, False), "version": 3}
-    weakref.finalize(lease, _give_back, mapping)
+    weakref.finalize(lease, _give_back, mapping).atexit = False  # at exit the memory goes anyway
     return np.asarray(lease)
