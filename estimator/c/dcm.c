@@ -1239,9 +1239,12 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
     state->gravity_error_cos = DCM_REAL(1);
     d->gravity_rejected = false;
     if (norm > TINY) {
+        /* In earth axes first, then normalised: the filtered gravity below takes the vector
+         * itself, and need not wait for the division. */
+        dcm_real down_earth[3] = {dcm_dot3(state->R[0], down), dcm_dot3(state->R[1], down), dcm_dot3(state->R[2], down)};
         dcm_real inv = DCM_REAL(1) / norm;
         dcm_real u[3] = {down[0] * inv, down[1] * inv, down[2] * inv};
-        dcm_real u_earth[3] = {dcm_dot3(state->R[0], u), dcm_dot3(state->R[1], u), dcm_dot3(state->R[2], u)};
+        dcm_real u_earth[3] = {down_earth[0] * inv, down_earth[1] * inv, down_earth[2] * inv};
         dcm_real dir_norm = gather_gravity_evidence(state, u_earth, norm, k, dt);
         d->gravity_evidence_s = state->gravity_evidence_s;
         /* Filtered reference: the earth-axes down, low-passed; its error c = R^T (d x z). The
@@ -1251,7 +1254,7 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
         kg = kg > DCM_REAL(1) || !state->have_gravity_lp || d->in_startup ? DCM_REAL(1) : kg;
         state->have_gravity_lp = true;
         for (int i = 0; i < 3; i++) {
-            glp[i] += kg * (norm * u_earth[i] - glp[i]);
+            glp[i] += kg * (down_earth[i] - glp[i]);
         }
         dcm_real glp_norm = dcm_norm3(glp);
         dcm_real error[3], error_e[2] = {0, 0}; /* error_e: the correction in earth axes (north, east) */

@@ -66,21 +66,15 @@ void dcm_rotate_earth_z(dcm_real R[][3], dcm_real angle_rad)
     }
 }
 
-/* Bring one row to unit length; returns true when the exact form was needed. */
-static bool normalise_row(dcm_real v[3])
+/* The factor that brings a row of squared length s to unit length: the Taylor step, or the
+ * exact 1/sqrt(s) where the Taylor step would not be accurate (*exact is then set). */
+static dcm_real unit_factor(dcm_real s, bool *exact)
 {
-    dcm_real s = dcm_dot3(v, v);
-    dcm_real k;
-    bool exact = dcm_fabs(DCM_REAL(1) - s) > RENORM_TAYLOR_LIMIT;
-    if (exact) {
-        k = DCM_REAL(1) / dcm_sqrt(s);
-    } else {
-        k = DCM_REAL(0.5) * (DCM_REAL(3) - s);
+    if (dcm_fabs(DCM_REAL(1) - s) > RENORM_TAYLOR_LIMIT) {
+        *exact = true;
+        return DCM_REAL(1) / dcm_sqrt(s);
     }
-    v[0] *= k;
-    v[1] *= k;
-    v[2] *= k;
-    return exact;
+    return DCM_REAL(0.5) * (DCM_REAL(3) - s);
 }
 
 dcm_renorm_result dcm_renormalise(dcm_real R[][3])
@@ -98,19 +92,24 @@ dcm_renorm_result dcm_renormalise(dcm_real R[][3])
         dcm_fabs(DCM_REAL(1) - sy) > RENORM_BROKEN_LIMIT) {
         return DCM_RENORM_BROKEN;
     }
-    /* Each of X and Y takes half the blame for their non-orthogonality. */
-    dcm_real half = DCM_REAL(0.5) * error;
+    /* Each of X and Y takes half the blame for their non-orthogonality: Xo = X - h Y and
+     * Yo = Y - h X. Z = Xo x Yo is whatever completes a right-handed frame. Their squared
+     * lengths follow from sx, sy and the error alone (|Z|^2 by Lagrange's identity), so the
+     * three factors are found while the rows are formed, not after. */
+    dcm_real half = DCM_REAL(0.5) * error, half2 = half * half, error2 = error * error;
+    dcm_real sxo = sx - error2 + half2 * sy, syo = sy - error2 + half2 * sx;
+    dcm_real cross_o = error - half * (sx + sy) + half2 * error;
+    bool exact = false;
+    dcm_real kx = unit_factor(sxo, &exact), ky = unit_factor(syo, &exact);
+    dcm_real kz = unit_factor(sxo * syo - cross_o * cross_o, &exact);
     dcm_real Xo[3] = {X[0] - half * Y[0], X[1] - half * Y[1], X[2] - half * Y[2]};
     dcm_real Yo[3] = {Y[0] - half * X[0], Y[1] - half * X[1], Y[2] - half * X[2]};
+    dcm_cross3(Xo, Yo, R[2]);
     for (int j = 0; j < 3; j++) {
-        X[j] = Xo[j];
-        Y[j] = Yo[j];
+        X[j] = kx * Xo[j];
+        Y[j] = ky * Yo[j];
+        R[2][j] *= kz;
     }
-    /* Z is whatever completes a right-handed frame. */
-    dcm_cross3(X, Y, R[2]);
-    bool exact = normalise_row(R[0]);
-    exact = normalise_row(R[1]) || exact;
-    exact = normalise_row(R[2]) || exact;
     return exact ? DCM_RENORM_EXACT : DCM_RENORM_TAYLOR;
 }
 
@@ -189,29 +188,29 @@ void dcm_to_quaternion(const dcm_real R[][3], dcm_real q_wxyz[4])
     dcm_real tr = R[0][0] + R[1][1] + R[2][2];
     dcm_real w, x, y, z;
     if (tr >= R[0][0] && tr >= R[1][1] && tr >= R[2][2]) {
-        dcm_real s = DCM_REAL(2) * dcm_sqrt(DCM_REAL(1) + tr);
-        w = DCM_REAL(0.25) * s;
-        x = (R[2][1] - R[1][2]) / s;
-        y = (R[0][2] - R[2][0]) / s;
-        z = (R[1][0] - R[0][1]) / s;
+        dcm_real r = dcm_sqrt(DCM_REAL(1) + tr), k = DCM_REAL(0.5) / r;
+        w = DCM_REAL(0.5) * r;
+        x = (R[2][1] - R[1][2]) * k;
+        y = (R[0][2] - R[2][0]) * k;
+        z = (R[1][0] - R[0][1]) * k;
     } else if (R[0][0] >= R[1][1] && R[0][0] >= R[2][2]) {
-        dcm_real s = DCM_REAL(2) * dcm_sqrt(DCM_REAL(1) + R[0][0] - R[1][1] - R[2][2]);
-        w = (R[2][1] - R[1][2]) / s;
-        x = DCM_REAL(0.25) * s;
-        y = (R[0][1] + R[1][0]) / s;
-        z = (R[0][2] + R[2][0]) / s;
+        dcm_real r = dcm_sqrt(DCM_REAL(1) + R[0][0] - R[1][1] - R[2][2]), k = DCM_REAL(0.5) / r;
+        w = (R[2][1] - R[1][2]) * k;
+        x = DCM_REAL(0.5) * r;
+        y = (R[0][1] + R[1][0]) * k;
+        z = (R[0][2] + R[2][0]) * k;
     } else if (R[1][1] >= R[2][2]) {
-        dcm_real s = DCM_REAL(2) * dcm_sqrt(DCM_REAL(1) + R[1][1] - R[0][0] - R[2][2]);
-        w = (R[0][2] - R[2][0]) / s;
-        x = (R[0][1] + R[1][0]) / s;
-        y = DCM_REAL(0.25) * s;
-        z = (R[1][2] + R[2][1]) / s;
+        dcm_real r = dcm_sqrt(DCM_REAL(1) + R[1][1] - R[0][0] - R[2][2]), k = DCM_REAL(0.5) / r;
+        w = (R[0][2] - R[2][0]) * k;
+        x = (R[0][1] + R[1][0]) * k;
+        y = DCM_REAL(0.5) * r;
+        z = (R[1][2] + R[2][1]) * k;
     } else {
-        dcm_real s = DCM_REAL(2) * dcm_sqrt(DCM_REAL(1) + R[2][2] - R[0][0] - R[1][1]);
-        w = (R[1][0] - R[0][1]) / s;
-        x = (R[0][2] + R[2][0]) / s;
-        y = (R[1][2] + R[2][1]) / s;
-        z = DCM_REAL(0.25) * s;
+        dcm_real r = dcm_sqrt(DCM_REAL(1) + R[2][2] - R[0][0] - R[1][1]), k = DCM_REAL(0.5) / r;
+        w = (R[1][0] - R[0][1]) * k;
+        x = (R[0][2] + R[2][0]) * k;
+        y = (R[1][2] + R[2][1]) * k;
+        z = DCM_REAL(0.5) * r;
     }
     /* R is orthonormal to rounding (renormalised every step), so the quaternion is unit to
      * rounding as well: only the sign is chosen, w >= 0. */
