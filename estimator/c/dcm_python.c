@@ -486,6 +486,10 @@ static void move_to(clock_epoch *c, int epoch, double t)
  * stream's clock moves on to it. */
 static bool due(clock_epoch *stream, double t_s, const clock_epoch *imu, double imu_t_s, double jump_s)
 {
+    /* The common case first: a sample still ahead of the IMU in the same epoch. */
+    if (stream->epoch == imu->epoch && t_s > imu_t_s && t_s >= stream->prev_t - jump_s) {
+        return false;
+    }
     int e = epoch_of(stream, t_s, jump_s);
     if (!(e < imu->epoch || (e == imu->epoch && !(t_s > imu_t_s)))) {
         return false;
