@@ -16,9 +16,9 @@ each and the ratios, on two data sets of about two million IMU samples:
 
 Repeated calls in one process write into the output memory of results already freed
 (``estimator.output_memory``), as the calls of a suite or a sweep do; VQF's outputs are new
-numpy arrays each time. Then the first call of the DCM's 9-axis replay and of
-``VQF.updateBatch``, each in a fresh process: what a user replaying one log pays, in output
-memory the process has never touched.
+numpy arrays each time. The first call of the DCM's 9-axis replay and of ``VQF.updateBatch``,
+each in a fresh process, is timed before everything else and printed last: what a user
+replaying one log pays, in output memory the process has never touched.
 
 Run: .venv/bin/python benchmarks/estimator_vs_vqf.py [--samples 2000000] [--repeat 3] [--cache-dir build/cache]
 """
@@ -138,6 +138,11 @@ def main() -> None:
 
     from vqf import VQF, offlineVQF
 
+    # First, while this process holds little memory: pages it keeps (its inputs, outputs and
+    # the output memory waiting for reuse) are pages a fresh process cannot be given, and on
+    # a virtual machine the pages it gets instead may be ones the host has still to back,
+    # which made the later first calls up to 2.5 times slower than the same call run alone.
+    first_calls = _first_calls(args.samples)
     gyr, acc, mag, rate, source = _data(args.samples)
     n = len(gyr)
     t_s = np.arange(n) / rate
@@ -198,7 +203,7 @@ def main() -> None:
            ("vqf VQF.updateBatch, bench streams, 9-axis",))
 
     print(f"\n{n} samples as above, the first call of each in a fresh process")
-    _print(_first_calls(args.samples), n, "estimator.replay, 9-axis, double", ("vqf VQF.updateBatch, 9-axis",))
+    _print(first_calls, n, "estimator.replay, 9-axis, double", ("vqf VQF.updateBatch, 9-axis",))
 
 
 if __name__ == "__main__":
