@@ -1484,7 +1484,9 @@ void dcm_update_mag(dcm_state *state, double t_s, const dcm_real mag_raw_uT[3])
     /* Tilt compensation: the field's north and east components in the DCM's earth frame. */
     dcm_real north = dcm_dot3(state->R[0], mag_uT);
     dcm_real east = dcm_dot3(state->R[1], mag_uT);
-    dcm_real horizontal = dcm_sqrt(north * north + east * east);
+    dcm_real down = dcm_dot3(state->R[2], mag_uT);
+    dcm_real horizontal2 = north * north + east * east;
+    dcm_real horizontal = dcm_sqrt(horizontal2);
     if (horizontal <= TINY) {
         return; /* field along the vertical: no heading information */
     }
@@ -1506,8 +1508,7 @@ void dcm_update_mag(dcm_state *state, double t_s, const dcm_real mag_raw_uT[3])
     dcm_real cos_error = (north * state->cos_declination + east * state->sin_declination) * inv_h;
     state->heading_error_sin = sin_error;
     state->heading_error_cos = cos_error;
-    dcm_real down = dcm_dot3(state->R[2], mag_uT);
-    dcm_real field_norm = dcm_sqrt(horizontal * horizontal + down * down);
+    dcm_real field_norm = dcm_sqrt(horizontal2 + down * down);
     dcm_real trust = mag_trust(state, field_norm, down, dt);
     if (!accept_heading(state, cos_error, trust, dt)) {
         trust = DCM_REAL(0);
