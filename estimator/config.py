@@ -250,7 +250,9 @@ class DcmConfig:
 
     def as_dict(self) -> dict[str, float | list[float]]:
         """Field name -> value: JSON-able, and the form the C binding takes."""
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+        # Shallow: every value is a float or a tuple of floats (asdict's deep copy of each
+        # cost a short replay more than its C loop).
+        return {f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v for f in dataclasses.fields(self)}
 
     def sensor_axes_hard_iron_uT(self, online_offset_uT) -> np.ndarray:
         """The hard iron the online learner holds, ``o`` (3,) or (N, 3), in the sensor's own

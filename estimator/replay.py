@@ -25,6 +25,10 @@ def _samples(name: str, value, width: int | None) -> np.ndarray:
     return arr
 
 
+# Frozen, so one instance serves every call that gives none (validating a fresh one costs a
+# short replay a fifth of its time).
+_DEFAULT_CONFIG = DcmConfig()
+
 _AXIS_DIRECTIONS = {
     "F": (1.0, 0.0, 0.0), "B": (-1.0, 0.0, 0.0),
     "R": (0.0, 1.0, 0.0), "L": (0.0, -1.0, 0.0),
@@ -96,7 +100,7 @@ def replay(
     aid tilt, heading, velocity and position. With either, the Estimate carries
     ``vel_ned_m_s`` and ``pos_ned_m``. Non-finite rows are rejected by the core and counted.
     """
-    config = config if config is not None else DcmConfig()
+    config = config if config is not None else _DEFAULT_CONFIG
     core = native_module(precision)
     imu_t = _samples("imu_t_s", imu_t_s, None)
     gyro = _samples("gyro_rad_s", gyro_rad_s, 3)
@@ -142,8 +146,9 @@ def replay(
     out_accel_offset = float64_array((n, 3)) if aided else None
     t_s = float64_array((n,))
     t_s[:] = imu_t
+    settings = config.as_dict()
     diagnostics = core.replay(
-        config.as_dict(), imu_t, gyro, accel, mag_t, mag, out_R, out_q, out_euler, out_bias, out_trace,
+        settings, imu_t, gyro, accel, mag_t, mag, out_R, out_q, out_euler, out_bias, out_trace,
         gps_t, gps_pos, gps_vel, baro_t, baro_p, out_vel, out_pos, out_accel_offset,
     )
     counters = {k: v for k, v in diagnostics.items() if isinstance(v, int) and not isinstance(v, bool)}
@@ -158,7 +163,7 @@ def replay(
         vel_ned_m_s=out_vel,
         pos_ned_m=out_pos,
         accel_offset_m_s2=out_accel_offset,
-        meta={"estimator": "dcm", "precision": precision, "config": config.as_dict(), "diagnostics": counters,
+        meta={"estimator": "dcm", "precision": precision, "config": settings, "diagnostics": counters,
               "mag_offset_uT": mag_offset, "mag_soft_iron": mag_soft_iron},
     )
     if _trace:
