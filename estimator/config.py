@@ -250,8 +250,8 @@ class DcmConfig:
 
     def as_dict(self) -> dict[str, float | list[float]]:
         """Field name -> value: JSON-able, and the form the C binding takes."""
-        # Shallow: every value is a float or a tuple of floats (asdict's deep copy of each
-        # cost a short replay more than its C loop).
+        # Shallow: every value is a float or a tuple of floats (asdict's deep copy of each,
+        # twice a replay, cost as much as a thousand samples of the C loop).
         return {f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v for f in dataclasses.fields(self)}
 
     def sensor_axes_hard_iron_uT(self, online_offset_uT) -> np.ndarray:
