@@ -149,6 +149,52 @@ static void test_orthonormal_over_a_million_random_steps(void)
     CHECK(d.rebuild_count == 0, "%u rebuilds", (unsigned)d.rebuild_count);
 }
 
+/* Largest |row.row - 1| of R. */
+static double row_length_error(dcm_real R[3][3])
+{
+    double worst = 0.0;
+    for (int i = 0; i < 3; i++) {
+        double s = (double)R[i][0] * R[i][0] + (double)R[i][1] * R[i][1] + (double)R[i][2] * R[i][2];
+        worst = fabs(s - 1.0) > worst ? fabs(s - 1.0) : worst;
+    }
+    return worst;
+}
+
+static void test_renormalisation_repairs_a_distorted_matrix(void)
+{
+    dcm_real R0[3][3], R[3][3];
+    dcm_from_euler((dcm_real)0.3, (dcm_real)-0.2, (dcm_real)1.0, R0);
+    /* X and Y stretched by 2 % (beyond the Taylor step's 1e-3), X skewed 0.01 rad towards Y,
+     * Z shrunk by 3 % (it is rebuilt): the exact fallback. */
+    for (int j = 0; j < 3; j++) {
+        R[0][j] = (dcm_real)1.02 * (R0[0][j] + (dcm_real)0.01 * R0[1][j]);
+        R[1][j] = (dcm_real)1.02 * R0[1][j];
+        R[2][j] = (dcm_real)0.97 * R0[2][j];
+    }
+    CHECK(dcm_renormalise(R) == DCM_RENORM_EXACT, "a 2 %% stretch needs the exact form");
+    /* Exact 1/sqrt on each row: unit length to a few roundings at once, whatever is left of
+     * the skew (e (1 - (sx + sy) / 2), 2e-4 here) for the next steps. */
+    CHECK(row_length_error(R) < 16 * EPS, "row length error %.3g after the exact step", row_length_error(R));
+    for (int k = 0; k < 4; k++) {
+        dcm_renormalise(R);
+    }
+    CHECK(orthonormality_error(R) < 16 * EPS, "orthonormality error %.3g after 5 steps", orthonormality_error(R));
+    /* X and Y, equally long, each take half the skew: the repaired frame is R0 turned by half
+     * of 0.01 rad, to the skew's second order (1e-5 covers it). */
+    double turned = angle_between(R, R0);
+    CHECK(fabs(turned - 0.005) < 1e-5, "repaired frame turned %.5f rad from the original, expected 0.005", turned);
+
+    /* A small distortion, as one propagation step leaves: the Taylor step, whose residual is
+     * 3/8 (1 - s)^2, about 4e-8 for s - 1 = 3e-4, within rounding in float. */
+    for (int j = 0; j < 3; j++) {
+        R[0][j] = (dcm_real)1.00015 * R0[0][j];
+        R[1][j] = (dcm_real)0.99985 * R0[1][j];
+        R[2][j] = R0[2][j];
+    }
+    CHECK(dcm_renormalise(R) == DCM_RENORM_TAYLOR, "a 3e-4 stretch takes the Taylor step");
+    CHECK(row_length_error(R) < 1e-7 + 16 * EPS, "row length error %.3g after the Taylor step", row_length_error(R));
+}
+
 static void test_tilted_start_is_levelled_and_held(void)
 {
     dcm_real truth[3][3], f[3], rpy[3];
@@ -873,6 +919,7 @@ int main(void)
     test_constant_rate_integrates_exactly(10.0);
     test_constant_rate_integrates_exactly(1000.0);
     test_orthonormal_over_a_million_random_steps();
+    test_renormalisation_repairs_a_distorted_matrix();
     test_tilted_start_is_levelled_and_held();
     test_gyro_offset_learnt_at_rest(1.0);
     test_gyro_offset_learnt_at_rest(8.0);
