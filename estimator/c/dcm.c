@@ -225,6 +225,14 @@ bool dcm_init(dcm_state *state, const dcm_settings *settings)
     return valid;
 }
 
+/* A body-axes vector in earth axes: R v. */
+static void to_earth(const dcm_state *state, const dcm_real v_body[3], dcm_real v_earth[3])
+{
+    for (int i = 0; i < 3; i++) {
+        v_earth[i] = dcm_dot3(state->R[i], v_body);
+    }
+}
+
 /* An earth-axes vector in body axes: R^T v. */
 static void to_body(const dcm_state *state, const dcm_real v_earth[3], dcm_real v_body[3])
 {
@@ -499,7 +507,9 @@ static void navigate(dcm_state *state, const dcm_real f[3], dcm_real dt, double 
     const dcm_settings *s = &state->settings;
     dcm_real fc[3] = {f[0] - state->accel_offset_m_s2[0], f[1] - state->accel_offset_m_s2[1],
                       f[2] - state->accel_offset_m_s2[2]};
-    dcm_real a[3] = {dcm_dot3(state->R[0], fc), dcm_dot3(state->R[1], fc), dcm_dot3(state->R[2], fc) + s->gravity_m_s2};
+    dcm_real a[3];
+    to_earth(state, fc, a);
+    a[2] += s->gravity_m_s2;
     dcm_real half_dt2 = DCM_REAL(0.5) * dt * dt;
     for (int i = 0; i < 3; i++) {
         state->pos_ned_m[i] += state->vel_ned_m_s[i] * dt + a[i] * half_dt2;
@@ -1139,8 +1149,8 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
     /* The filtered gravity turns with the corrections (not with the gyro): in earth axes the
      * body-frame correction p is the rotation R p. */
     dcm_real *glp = state->gravity_lp_m_s2;
-    dcm_real turn_e[3] = {dcm_dot3(state->R[0], pending), dcm_dot3(state->R[1], pending), dcm_dot3(state->R[2], pending)};
-    dcm_real turned[3];
+    dcm_real turn_e[3], turned[3];
+    to_earth(state, pending, turn_e);
     dcm_cross3(turn_e, glp, turned);
     for (int i = 0; i < 3; i++) {
         glp[i] += turned[i];
@@ -1241,7 +1251,8 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
     if (norm > TINY) {
         /* In earth axes first, then normalised: the filtered gravity below takes the vector
          * itself, and need not wait for the division. */
-        dcm_real down_earth[3] = {dcm_dot3(state->R[0], down), dcm_dot3(state->R[1], down), dcm_dot3(state->R[2], down)};
+        dcm_real down_earth[3];
+        to_earth(state, down, down_earth);
         dcm_real inv = DCM_REAL(1) / norm;
         dcm_real u[3] = {down[0] * inv, down[1] * inv, down[2] * inv};
         dcm_real u_earth[3] = {down_earth[0] * inv, down_earth[1] * inv, down_earth[2] * inv};
