@@ -13,9 +13,11 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(DCM_DEFAULT_OPT -O2)
 endif()
 # The core never reads errno: without this, every sqrt carries a check and a libm call for
-# the errno a negative argument would set.
+# the errno a negative argument would set. Nor does it trap on floating-point exceptions:
+# without -fno-trapping-math GCC keeps a comparison's select a branch, and the Euler angles'
+# atan2 (dcm_rotation.c) is not vectorised.
 if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
-  list(APPEND DCM_DEFAULT_OPT -fno-math-errno)
+  list(APPEND DCM_DEFAULT_OPT -fno-math-errno -fno-trapping-math)
 endif()
 include(CheckIPOSupported)
 check_ipo_supported(RESULT DCM_IPO OUTPUT DCM_IPO_MESSAGE LANGUAGES C)

@@ -11,6 +11,7 @@
 #include <stddef.h>
 
 #include "dcm.h"
+#include "dcm_rotation.h"
 
 #ifdef DCM_SINGLE_PRECISION
 #define MODULE_NAME "_dcm32"
@@ -498,6 +499,33 @@ static bool due(clock_epoch *stream, double t_s, const clock_epoch *imu, double 
     return true;
 }
 
+/* Samples the estimator runs ahead before their quaternions and Euler angles are taken. */
+#define ATTITUDE_BLOCK 256
+/* Quaternion and Euler angles from the DCMs of samples [begin, end), written after the
+ * estimator has passed them: they are off the sample-to-sample chain, and taken a block at a
+ * time the block's DCMs are still in cache. */
+static void convert_attitude(const double *out_R, Py_ssize_t begin, Py_ssize_t end, double *out_q, double *out_euler)
+{
+#ifdef DCM_SINGLE_PRECISION
+    dcm_real R[9 * ATTITUDE_BLOCK], rpy[3 * ATTITUDE_BLOCK], q[4];
+    Py_ssize_t m = end - begin;
+    for (Py_ssize_t k = 0; k < 9 * m; k++) {
+        R[k] = (dcm_real)out_R[9 * begin + k]; /* exact: written from these */
+    }
+    dcm_to_euler_n(R, (size_t)m, rpy);
+    to_double(rpy, &out_euler[3 * begin], 3 * (int)m);
+    for (Py_ssize_t i = 0; i < m; i++) {
+        dcm_to_quaternion((const dcm_real(*)[3])&R[9 * i], q);
+        to_double(q, &out_q[4 * (begin + i)], 4);
+    }
+#else
+    dcm_to_euler_n(&out_R[9 * begin], (size_t)(end - begin), &out_euler[3 * begin]);
+    for (Py_ssize_t i = begin; i < end; i++) {
+        dcm_to_quaternion((const double(*)[3])&out_R[9 * i], &out_q[4 * i]);
+    }
+#endif
+}
+
 static PyObject *replay(PyObject *Py_UNUSED(module), PyObject *args, PyObject *kwargs)
 {
     static char *kwlist[] = {"settings", "imu_t_s", "gyro_rad_s", "accel_m_s2", "mag_t_s", "mag_uT", "out_R",
@@ -590,11 +618,16 @@ static PyObject *replay(PyObject *Py_UNUSED(module), PyObject *args, PyObject *k
     Py_ssize_t j = 0, jg = 0, jb = 0;
     const double jump_s = (double)settings.max_dt_s;
     clock_epoch imu_clock = {NAN, 0}, mag_clock = {NAN, 0}, gps_clock = {NAN, 0}, baro_clock = {NAN, 0};
+    Py_ssize_t converted = 0;
     for (Py_ssize_t i = 0; i < n; i++) {
+        if (i - converted == ATTITUDE_BLOCK) {
+            convert_attitude(out_R, converted, i, out_q, out_euler);
+            converted = i;
+        }
         double t = imu_t[i];
         move_to(&imu_clock, epoch_of(&imu_clock, t, jump_s), t);
 #ifdef DCM_SINGLE_PRECISION
-        dcm_real g[3], a[3], R[9], q[4], rpy[3], bias[3];
+        dcm_real g[3], a[3], R[9], bias[3];
         to_real3(&gyro[3 * i], g);
         to_real3(&accel[3 * i], a);
         dcm_update_imu(&state, t, g, a);
@@ -645,13 +678,11 @@ static PyObject *replay(PyObject *Py_UNUSED(module), PyObject *args, PyObject *k
 #endif
         }
 #ifdef DCM_SINGLE_PRECISION
-        dcm_get_outputs(&state, R, q, rpy, bias);
+        dcm_get_outputs(&state, R, NULL, NULL, bias);
         to_double(R, &out_R[9 * i], 9);
-        to_double(q, &out_q[4 * i], 4);
-        to_double(rpy, &out_euler[3 * i], 3);
         to_double(bias, &out_bias[3 * i], 3);
 #else
-        dcm_get_outputs(&state, &out_R[9 * i], &out_q[4 * i], &out_euler[3 * i], &out_bias[3 * i]);
+        dcm_get_outputs(&state, &out_R[9 * i], NULL, NULL, &out_bias[3 * i]);
 #endif
         if (out_trace) {
             dcm_diagnostics d = dcm_get_diagnostics(&state);
@@ -668,6 +699,7 @@ static PyObject *replay(PyObject *Py_UNUSED(module), PyObject *args, PyObject *k
             }
         }
     }
+    convert_attitude(out_R, converted, n, out_q, out_euler);
     Py_END_ALLOW_THREADS
     release_all(&b);
     dcm_diagnostics d = dcm_get_diagnostics(&state);

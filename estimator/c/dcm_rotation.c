@@ -129,57 +129,99 @@ void dcm_from_euler(dcm_real roll_rad, dcm_real pitch_rad, dcm_real yaw_rad, dcm
     R[2][2] = cp * cr;
 }
 
-/* atan2 to within a few ulp, about three times faster than a libm's (the Euler outputs of
- * every replayed sample need three), in either precision. With t = min/max of |y|, |x| in
- * [0, 1] and c = k/8 the nearest eighth, atan t = atan c + atan u with u = (t - c) / (1 + t c),
- * |u| < 1/16, whose series to u^11 leaves under 2e-17. */
-static const dcm_real ATAN_EIGHTHS[9] = {
-    DCM_REAL(0), DCM_REAL(0.12435499454676144), DCM_REAL(0.24497866312686414), DCM_REAL(0.35877067027057225),
-    DCM_REAL(0.46364760900080609), DCM_REAL(0.55859931534356244), DCM_REAL(0.64350110879328437),
-    DCM_REAL(0.71882999962162453), DCM_REAL(0.78539816339744828),
+/* atan2 of n pairs, to within a few ulp and several times faster than a libm's (every
+ * replayed sample needs three). Branch-free, so a compiler takes several pairs per
+ * instruction (GCC needs -fno-trapping-math to turn the selects into vector ones). With
+ * lo, hi the smaller and larger of |y|, |x|, atan(lo / hi) is atan u, or pi/4 + atan u with
+ * u = (lo - hi) / (lo + hi) when lo / hi > tan(pi/8): one division, |u| <= tan(pi/8), and
+ * atan u = u P(u^2) with P a Chebyshev fit (relative error 3.5e-17 in double, 6.3e-10 in
+ * single precision). Where the processor has wider vectors than its baseline (x86-64 with
+ * AVX2, picked when the library loads) a second copy uses them: the same IEEE operations
+ * (AVX2 without FMA), so the same results. */
+#ifdef DCM_SINGLE_PRECISION
+#define ATAN_TERMS 6
+static const dcm_real ATAN_POLY[ATAN_TERMS] = {
+    DCM_REAL(-0.060263052276584590988), DCM_REAL(0.10569828806414448072), DCM_REAL(-0.14239532669648974578),
+    DCM_REAL(0.19998183041083205602), DCM_REAL(-0.33333306893048512837), DCM_REAL(0.99999999937122815559),
 };
+#else
+#define ATAN_TERMS 11
+static const dcm_real ATAN_POLY[ATAN_TERMS] = {
+    DCM_REAL(0.021135373157693245206), DCM_REAL(-0.043480522157164624777), DCM_REAL(0.056883492268090104794),
+    DCM_REAL(-0.066402339304294085887), DCM_REAL(0.076899534963068577563), DCM_REAL(-0.090907730748084137897),
+    DCM_REAL(0.1111110618045594522), DCM_REAL(-0.1428571418097646683), DCM_REAL(0.19999999998855110134),
+    DCM_REAL(-0.33333333333328438572), DCM_REAL(0.99999999999999996532),
+};
+#endif
+#if defined(__x86_64__) && defined(__GLIBC__) && defined(__has_attribute)
+#if __has_attribute(target_clones)
+#define WIDER_VECTORS __attribute__((target_clones("avx2", "default")))
+#endif
+#endif
+#ifndef WIDER_VECTORS
+#define WIDER_VECTORS
+#endif
 
-static dcm_real euler_atan2(dcm_real y, dcm_real x)
+WIDER_VECTORS
+static void atan2_n(const dcm_real *restrict y, const dcm_real *restrict x, dcm_real *restrict angle_rad, size_t n)
 {
-    dcm_real ay = dcm_fabs(y), ax = dcm_fabs(x);
-    dcm_real hi = ay > ax ? ay : ax, lo = ay > ax ? ax : ay;
-    if (!(hi > DCM_REAL(0))) {
-        return DCM_REAL(0);
+    for (size_t i = 0; i < n; i++) {
+        dcm_real ay = dcm_fabs(y[i]), ax = dcm_fabs(x[i]);
+        bool steep = ay > ax;
+        dcm_real hi = steep ? ay : ax, lo = steep ? ax : ay;
+        bool past_eighth = lo > DCM_REAL(0.41421356237309503) * hi;
+        dcm_real num = past_eighth ? lo - hi : lo, den = past_eighth ? lo + hi : hi;
+        dcm_real u = num / (den > DCM_REAL(0) ? den : DCM_REAL(1)); /* atan2(0, 0) = 0 */
+        dcm_real z = u * u;
+        dcm_real p = ATAN_POLY[0];
+        for (int k = 1; k < ATAN_TERMS; k++) {
+            p = p * z + ATAN_POLY[k];
+        }
+        dcm_real a = (past_eighth ? DCM_REAL(0.78539816339744831) : DCM_REAL(0)) + u * p;
+        a = steep ? DCM_REAL(1.5707963267948966) - a : a;
+        a = x[i] < DCM_REAL(0) ? DCM_REAL(3.141592653589793) - a : a;
+        angle_rad[i] = y[i] < DCM_REAL(0) ? -a : a;
     }
-    dcm_real t = lo / hi;
-    int k = (int)(t * DCM_REAL(8) + DCM_REAL(0.5));
-    dcm_real c = DCM_REAL(0.125) * (dcm_real)k;
-    dcm_real u = (lo - c * hi) / (hi + c * lo);
-    dcm_real u2 = u * u;
-    dcm_real series =
-        u * (DCM_REAL(1) -
-             u2 * (DCM_REAL(1.0 / 3) -
-                   u2 * (DCM_REAL(1.0 / 5) - u2 * (DCM_REAL(1.0 / 7) - u2 * (DCM_REAL(1.0 / 9) - u2 * DCM_REAL(1.0 / 11))))));
-    dcm_real a = ATAN_EIGHTHS[k] + series;
-    if (ay > ax) {
-        a = DCM_REAL(1.5707963267948966) - a;
+}
+
+/* Samples whose angles are gathered for atan2_n at a time: enough to fill the vectors, few
+ * enough for the stack of a flight controller's task (3 KiB in double precision). */
+#define EULER_CHUNK 32
+
+void dcm_to_euler_n(const dcm_real *R, size_t n, dcm_real *rpy_rad)
+{
+    dcm_real y[3 * EULER_CHUNK], x[3 * EULER_CHUNK], angle[3 * EULER_CHUNK];
+    for (size_t begin = 0; begin < n; begin += EULER_CHUNK) {
+        size_t m = n - begin < EULER_CHUNK ? n - begin : EULER_CHUNK;
+        const dcm_real *Rb = R + 9 * begin;
+        for (size_t i = 0; i < m; i++) {
+            const dcm_real *r = Rb + 9 * i; /* r[3 i + j] = R[i][j] */
+            /* Pitch from atan2 of sin and cos rather than asin(-R20): exact at +-90 deg,
+             * where asin's argument can exceed 1 by rounding and its slope is infinite. */
+            dcm_real cos2 = r[0] * r[0] + r[3] * r[3];
+            bool locked = !(cos2 > GIMBAL_LOCK_COS2);
+            y[m + i] = -r[6];
+            x[m + i] = dcm_sqrt(cos2);
+            /* Gimbal-locked, only roll -+ yaw is defined; it all goes to yaw (roll = 0 makes
+             * R01 = -sin yaw and R11 = cos yaw at both +90 and -90 deg). */
+            y[i] = locked ? DCM_REAL(0) : r[7];
+            x[i] = locked ? DCM_REAL(1) : r[8];
+            y[2 * m + i] = locked ? -r[1] : r[3];
+            x[2 * m + i] = locked ? r[4] : r[0];
+        }
+        atan2_n(y, x, angle, 3 * m);
+        dcm_real *out = rpy_rad + 3 * begin;
+        for (size_t i = 0; i < m; i++) {
+            out[3 * i] = angle[i];
+            out[3 * i + 1] = angle[m + i];
+            out[3 * i + 2] = angle[2 * m + i];
+        }
     }
-    if (x < DCM_REAL(0)) {
-        a = DCM_REAL(3.141592653589793) - a;
-    }
-    return y < DCM_REAL(0) ? -a : a;
 }
 
 void dcm_to_euler(const dcm_real R[][3], dcm_real rpy_rad[3])
 {
-    /* Pitch from atan2 of sin and cos rather than asin(-R20): exact at +-90 deg, where asin's
-     * argument can exceed 1 by rounding and its slope is infinite. */
-    dcm_real cos2 = R[0][0] * R[0][0] + R[1][0] * R[1][0];
-    rpy_rad[1] = euler_atan2(-R[2][0], dcm_sqrt(cos2));
-    if (cos2 > GIMBAL_LOCK_COS2) {
-        rpy_rad[0] = euler_atan2(R[2][1], R[2][2]);
-        rpy_rad[2] = euler_atan2(R[1][0], R[0][0]);
-    } else {
-        /* Only roll -+ yaw is defined; give it all to yaw (roll = 0 makes R01 = -sin yaw and
-         * R11 = cos yaw at both +90 and -90 deg). */
-        rpy_rad[0] = DCM_REAL(0);
-        rpy_rad[2] = euler_atan2(-R[0][1], R[1][1]);
-    }
+    dcm_to_euler_n(&R[0][0], 1, rpy_rad);
 }
 
 void dcm_to_quaternion(const dcm_real R[][3], dcm_real q_wxyz[4])

@@ -6,6 +6,7 @@
 #define DCM_ROTATION_H
 
 #include <math.h>
+#include <stddef.h>
 
 #include "dcm.h"
 
@@ -82,6 +83,8 @@ dcm_renorm_result dcm_renormalise(dcm_real R[][3]);
 /* R = Rz(yaw) Ry(pitch) Rx(roll). */
 void dcm_from_euler(dcm_real roll_rad, dcm_real pitch_rad, dcm_real yaw_rad, dcm_real R[][3]);
 void dcm_to_euler(const dcm_real R[][3], dcm_real rpy_rad[3]);
+/* The Euler angles of n DCMs, each 9 values row-major: several at a time, faster per DCM. */
+void dcm_to_euler_n(const dcm_real *R, size_t n, dcm_real *rpy_rad);
 void dcm_to_quaternion(const dcm_real R[][3], dcm_real q_wxyz[4]);
 
 #endif /* DCM_ROTATION_H */

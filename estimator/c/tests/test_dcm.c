@@ -455,6 +455,45 @@ static void test_time_faults_and_broken_dcm_recover(void)
     CHECK(angle_between(R, truth) < 1e3 * EPS, "rebuild error %.3g rad", angle_between(R, truth));
 }
 
+static void test_euler_batch_matches_libm(void)
+{
+    /* 1000 attitudes over every quadrant of roll and yaw and pitch up to +-90 deg, and a
+     * count that leaves a partial chunk. Against libm's atan2 of the same matrix entries the
+     * angles may differ by a few roundings of values up to pi: the fit's own error (3.5e-17
+     * relative in double, 6e-10 in single) is below one, then come u's division, the pi/4 or
+     * pi/2 offset and the pi - a flip, each half an ulp: 8 EPS rad leaves room for both. */
+    enum { N = 1000 };
+    static dcm_real R[N][3][3], rpy[N][3];
+    for (int i = 0; i < N; i++) {
+        double roll = -PI + 2 * PI * i / N, pitch = (PI / 2) * sin(0.37 * i), yaw = PI - 2 * PI * ((i * 7) % N) / N;
+        dcm_from_euler((dcm_real)roll, (dcm_real)pitch, (dcm_real)yaw, R[i]);
+    }
+    dcm_to_euler_n(&R[0][0][0], N, &rpy[0][0]);
+    double worst = 0;
+    for (int i = 0; i < N; i++) {
+        const dcm_real(*r)[3] = (const dcm_real(*)[3])R[i];
+        double cos2 = (double)r[0][0] * r[0][0] + (double)r[1][0] * r[1][0];
+        if (cos2 < 1e-6) {
+            continue; /* gimbal lock's split is tested in the round trip */
+        }
+        double ref[3] = {atan2((double)r[2][1], (double)r[2][2]), atan2(-(double)r[2][0], sqrt(cos2)),
+                         atan2((double)r[1][0], (double)r[0][0])};
+        dcm_real one[3];
+        dcm_to_euler(r, one);
+        for (int k = 0; k < 3; k++) {
+            CHECK(one[k] == rpy[i][k], "sample %d angle %d: alone %.17g, in a batch %.17g", i, k, (double)one[k],
+                  (double)rpy[i][k]);
+            double e = fabs(remainder((double)rpy[i][k] - ref[k], 2 * PI));
+            worst = e > worst ? e : worst;
+        }
+    }
+    CHECK(worst < 8 * EPS, "euler against libm's atan2: %.3g rad", worst);
+    dcm_real zero[3][3] = {{0}}, angles[3];
+    dcm_to_euler_n(&zero[0][0], 1, angles);
+    CHECK(angles[0] == 0 && angles[1] == 0 && angles[2] == 0, "all-zero matrix: %g %g %g", (double)angles[0],
+          (double)angles[1], (double)angles[2]);
+}
+
 static void test_euler_and_quaternion_round_trip(void)
 {
     const double cases[][3] = {{0.3, 0.2, -2.0}, {-3.0, -1.2, 3.1}, {0.3, PI / 2, 0.5}, {0.3, -PI / 2, 0.5}};
@@ -930,6 +969,7 @@ int main(void)
     test_non_finite_inputs_rejected();
     test_time_faults_and_broken_dcm_recover();
     test_euler_and_quaternion_round_trip();
+    test_euler_batch_matches_libm();
     test_gps_tilt_in_sustained_acceleration();
     test_gps_jump_rejected();
     test_heading_from_gps_course();
