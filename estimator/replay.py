@@ -145,10 +145,9 @@ def replay(
     out_pos = float64_array((n, 3)) if aided else None
     out_accel_offset = float64_array((n, 3)) if aided else None
     t_s = float64_array((n,))
-    t_s[:] = imu_t
     settings = config.as_dict()
     diagnostics = core.replay(
-        settings, imu_t, gyro, accel, mag_t, mag, out_R, out_q, out_euler, out_bias, out_trace,
+        settings, imu_t, gyro, accel, mag_t, mag, out_R, out_q, out_euler, out_bias, t_s, out_trace,
         gps_t, gps_pos, gps_vel, baro_t, baro_p, out_vel, out_pos, out_accel_offset,
     )
     counters = {k: v for k, v in diagnostics.items() if isinstance(v, int) and not isinstance(v, bool)}

@@ -529,15 +529,15 @@ static void convert_attitude(const double *out_R, Py_ssize_t begin, Py_ssize_t e
 static PyObject *replay(PyObject *Py_UNUSED(module), PyObject *args, PyObject *kwargs)
 {
     static char *kwlist[] = {"settings", "imu_t_s", "gyro_rad_s", "accel_m_s2", "mag_t_s", "mag_uT", "out_R",
-                             "out_q", "out_euler", "out_bias", "out_trace", "gps_t_s", "gps_pos_ned_m",
+                             "out_q", "out_euler", "out_bias", "out_t_s", "out_trace", "gps_t_s", "gps_pos_ned_m",
                              "gps_vel_ned_m_s", "baro_t_s", "baro_pressure_pa", "out_vel", "out_pos", "out_accel_offset", NULL};
     PyObject *settings_obj, *imu_t_obj, *gyro_obj, *accel_obj, *mag_t_obj, *mag_obj;
-    PyObject *out_R_obj, *out_q_obj, *out_euler_obj, *out_bias_obj, *out_trace_obj = Py_None;
+    PyObject *out_R_obj, *out_q_obj, *out_euler_obj, *out_bias_obj, *out_t_obj, *out_trace_obj = Py_None;
     PyObject *gps_t_obj = Py_None, *gps_pos_obj = Py_None, *gps_vel_obj = Py_None, *baro_t_obj = Py_None;
     PyObject *baro_p_obj = Py_None, *out_vel_obj = Py_None, *out_pos_obj = Py_None, *out_offset_obj = Py_None;
-    if (!PyArg_ParseTupleAndKeywords(args, kwargs, "OOOOOOOOOO|OOOOOOOOO", kwlist, &settings_obj, &imu_t_obj, &gyro_obj,
+    if (!PyArg_ParseTupleAndKeywords(args, kwargs, "OOOOOOOOOOO|OOOOOOOOO", kwlist, &settings_obj, &imu_t_obj, &gyro_obj,
                                      &accel_obj, &mag_t_obj, &mag_obj, &out_R_obj, &out_q_obj, &out_euler_obj,
-                                     &out_bias_obj, &out_trace_obj, &gps_t_obj, &gps_pos_obj, &gps_vel_obj,
+                                     &out_bias_obj, &out_t_obj, &out_trace_obj, &gps_t_obj, &gps_pos_obj, &gps_vel_obj,
                                      &baro_t_obj, &baro_p_obj, &out_vel_obj, &out_pos_obj, &out_offset_obj)) {
         return NULL;
     }
@@ -572,7 +572,8 @@ static PyObject *replay(PyObject *Py_UNUSED(module), PyObject *args, PyObject *k
     double *out_q = out_R ? get_doubles(&b, out_q_obj, "out_q", &n4, 1) : NULL;
     double *out_euler = out_q ? get_doubles(&b, out_euler_obj, "out_euler", &n3, 1) : NULL;
     double *out_bias = out_euler ? get_doubles(&b, out_bias_obj, "out_bias", &n3, 1) : NULL;
-    bool ok = out_bias != NULL;
+    double *out_t = out_bias ? get_doubles(&b, out_t_obj, "out_t_s", &n, 1) : NULL;
+    bool ok = out_t != NULL;
     if (ok && out_trace_obj != Py_None) {
         out_trace = get_doubles(&b, out_trace_obj, "out_trace", &n_trace, 1);
         ok = out_trace != NULL;
@@ -625,6 +626,7 @@ static PyObject *replay(PyObject *Py_UNUSED(module), PyObject *args, PyObject *k
             converted = i;
         }
         double t = imu_t[i];
+        out_t[i] = t; /* the Estimate's own copy, written here while t is at hand */
         move_to(&imu_clock, epoch_of(&imu_clock, t, jump_s), t);
 #ifdef DCM_SINGLE_PRECISION
         dcm_real g[3], a[3], R[9], bias[3];
