@@ -6,14 +6,19 @@ arrays it returns. Memory new to the process costs the kernel a fault and a zero
 2-million-sample aided replay (``clear_page_erms`` in ``perf``). So outputs of 4 MiB and more
 come from mappings kept here. An array's owner, as numpy sees it, is a lease on one mapping;
 every view of the array keeps the lease, so the mapping comes back only when the last of them
-is freed. It then waits in a free list, its pages marked ``MADV_FREE`` where the system has it
-(the kernel may take them back under memory pressure, without a write to disk), for the next
-replay to write into without faulting. At most ``MAX_FREE_BYTES`` wait.
+is freed. It then waits in a free list, resident, for the next replay to write into without
+faulting. At most ``MAX_FREE_BYTES`` wait; beyond that the longest unused are unmapped.
+
+Waiting pages are not marked ``MADV_FREE``: the kernel then cleans their page-table entries,
+and the next replay's first write to each page costs more than the replay's own work on it
+(``benchmarks/estimator_vs_vqf.py``'s 2-million-sample replays on a 2-core virtual machine:
+GPS-aided 4.87 M samples/s with the marking, 5.33 without; 6-axis 9.2 and 10.2).
 """
 
 from __future__ import annotations
 
 import mmap
+import os
 import threading
 import weakref
 
@@ -24,7 +29,19 @@ import numpy as np
 # slow (on a 2-core virtual machine, ``benchmarks/estimator_vs_vqf.py``: a process's first
 # replay of 2 million samples took 1.5 s on them and 0.5 s on plain pages).
 MIN_BYTES = 1 << 22
-MAX_FREE_BYTES = 1 << 30
+
+
+def _max_free_bytes() -> int:
+    """A sixteenth of the physical memory, at most 1 GiB (1 GiB where it is not known): room
+    for a 2-million-sample aided replay's outputs (460 MB) on a machine of 8 GB."""
+    try:
+        physical = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, ValueError, OSError):
+        return 1 << 30
+    return min(1 << 30, physical // 16)
+
+
+MAX_FREE_BYTES = _max_free_bytes()
 
 _FLOAT64 = np.dtype(np.float64).str
 
@@ -56,8 +73,6 @@ _lock = threading.RLock()
 
 
 def _give_back(mapping: _Mapping) -> None:
-    if hasattr(mmap, "MADV_FREE"):
-        mapping.memory.madvise(mmap.MADV_FREE)
     with _lock:
         _free.append(mapping)
         total = sum(m.bytes for m in _free)
