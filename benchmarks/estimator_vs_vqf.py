@@ -3,8 +3,9 @@
 Both run on the same data in the same process. Attitude only for both: the DCM with gyro,
 accelerometer and magnetometer (and once more with GPS and barometer aiding, which adds
 velocity and position), VQF with its 9-axis batch filter (``offlineVQF``, which also runs its
-backward pass, and the single forward ``VQF.updateBatch``). Prints IMU samples per second for
-each and the ratios, on two data sets of about two million IMU samples:
+backward pass, and the single forward ``VQF.updateBatch``); and both forward filters once
+more with gyro and accelerometer alone (6-axis). Prints IMU samples per second for each and
+the ratios, on two data sets of about two million IMU samples:
 
 1. the three BROAD trials (real 9-axis data at 286 Hz, magnetometer at the IMU's rate) tiled,
    or, where BROAD is absent, synthetic motion of the same length; the aided run adds GPS at
@@ -94,11 +95,15 @@ def _bench_streams(n: int, cache: Cache) -> dict[str, np.ndarray]:
     }
 
 
-def _print(timings: dict[str, float], n: int, ours: str, refs: tuple[str, ...]) -> None:
+def _print(timings: dict[str, float], n: int, ours: str, refs: tuple[str, ...],
+           printed: dict[str, float] | None = None) -> None:
+    """Each timing's rate, then the ratios of ours to each reference (among ``printed`` when
+    those timings have been printed already)."""
     for name, seconds in timings.items():
         print(f"  {name:44s} {n / seconds / 1e6:7.2f} M samples/s  ({seconds * 1e3:7.1f} ms)")
+    all_timings = printed if printed is not None else timings
     for ref in refs:
-        print(f"ratio {ours} / {ref}: {timings[ref] / timings[ours]:.1f}x")
+        print(f"ratio {ours} / {ref}: {all_timings[ref] / all_timings[ours]:.1f}x")
 
 
 def _first_call_s(name: str, n: int) -> float:
@@ -171,6 +176,9 @@ def main() -> None:
     def vqf_forward():
         return VQF(dt).updateBatch(gyr, acc, mag)
 
+    def vqf_6d():
+        return VQF(dt).updateBatch(gyr, acc)
+
     def vqf_offline():
         return offlineVQF(gyr, acc, mag, dt)
 
@@ -182,8 +190,10 @@ def main() -> None:
         "estimator.replay, GPS+baro, single": best_of(dcm_aided("single"), args.repeat),
         "vqf VQF.updateBatch, 9-axis": best_of(vqf_forward, args.repeat),
         "vqf offlineVQF, 9-axis": best_of(vqf_offline, args.repeat),
+        "vqf VQF.updateBatch, 6-axis": best_of(vqf_6d, args.repeat),
     }
     _print(timings, n, "estimator.replay, 9-axis, double", ("vqf VQF.updateBatch, 9-axis", "vqf offlineVQF, 9-axis"))
+    _print({}, n, "estimator.replay, 6-axis, double", ("vqf VQF.updateBatch, 6-axis",), timings)
 
     streams = _bench_streams(args.samples, Cache(args.cache_dir))
     imu_t, gyro, accel = streams.pop("imu_t_s"), streams.pop("gyro_rad_s"), streams.pop("accel_m_s2")
