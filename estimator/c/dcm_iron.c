@@ -260,8 +260,13 @@ static void symmetric_eigen3(const dcm_real A_in[3][3], dcm_real w[3], dcm_real 
     }
 }
 
-/* The offset's information: its eigenvalues w (V the directions, columns) and the largest. */
-static dcm_real offset_information(const dcm_iron *iron, dcm_real w[3], dcm_real V[3][3])
+/* The offset's block of the information, decomposed once per pair for both the count of its
+ * learnt directions and the solve: eigenvalues w, their directions V (columns), the largest. */
+typedef struct {
+    dcm_real w[3], V[3][3], w_max;
+} offset_information;
+
+static offset_information offset_information_of(const dcm_iron *iron)
 {
     dcm_real C[3][3];
     for (int i = 0; i < 3; i++) {
@@ -269,8 +274,11 @@ static dcm_real offset_information(const dcm_iron *iron, dcm_real w[3], dcm_real
             C[i][j] = iron->info[5 + i][5 + j];
         }
     }
-    symmetric_eigen3((const dcm_real(*)[3])C, w, V);
-    return w[0] > w[1] ? (w[0] > w[2] ? w[0] : w[2]) : (w[1] > w[2] ? w[1] : w[2]);
+    offset_information o;
+    symmetric_eigen3((const dcm_real(*)[3])C, o.w, o.V);
+    const dcm_real *w = o.w;
+    o.w_max = w[0] > w[1] ? (w[0] > w[2] ? w[0] : w[2]) : (w[1] > w[2] ? w[1] : w[2]);
+    return o;
 }
 
 /* A direction of the offset is learnt (see EXCITED and MIN_INFO). */
@@ -280,11 +288,9 @@ static bool learnt(dcm_real w, dcm_real w_max)
 }
 
 /* How many of the offset's directions are learnt; they change only as a pair comes in. */
-static uint8_t count_learnt(const dcm_iron *iron)
+static uint8_t count_learnt(const offset_information *o)
 {
-    dcm_real w[3], V[3][3];
-    dcm_real w_max = offset_information(iron, w, V);
-    return (uint8_t)(learnt(w[0], w_max) + learnt(w[1], w_max) + learnt(w[2], w_max));
+    return (uint8_t)(learnt(o->w[0], o->w_max) + learnt(o->w[1], o->w_max) + learnt(o->w[2], o->w_max));
 }
 
 /* The offset's block of the information, sum over pairs of 2 (1 - cos turn) (I - n n^T) for
@@ -297,10 +303,10 @@ static uint8_t count_learnt(const dcm_iron *iron)
  * through) and the offset is solved for along the excited directions only, given it; along
  * the others it too is held. Nothing learnt is dropped when the motion changes. Returns
  * false when nothing could be solved for. */
-static bool solve_excited(const dcm_iron *iron, dcm_real x[N], bool *soft)
+static bool solve_excited(const dcm_iron *iron, const offset_information *o, dcm_real x[N], bool *soft)
 {
-    dcm_real w[3], V[3][3];
-    dcm_real w_max = offset_information(iron, w, V);
+    const dcm_real *w = o->w, w_max = o->w_max;
+    const dcm_real(*V)[3] = o->V;
     dcm_real w_min = w[0] < w[1] ? (w[0] < w[2] ? w[0] : w[2]) : (w[1] < w[2] ? w[1] : w[2]);
     /* The prior's floor follows the information's scale: a fixed one would vanish in float. */
     dcm_real trace = DCM_REAL(0);
@@ -440,7 +446,8 @@ void dcm_iron_observe(dcm_iron *iron, double t_s, const dcm_real m_uT[3], const 
         }
     }
     iron->pairs++;
-    iron->learnt_directions = count_learnt(iron);
+    offset_information o = offset_information_of(iron);
+    iron->learnt_directions = count_learnt(&o);
     /* the first pair is always solved for; from the second on, solved_t_s holds */
     if (iron->pairs > 1 && t_s >= iron->solved_t_s && t_s - iron->solved_t_s < SOLVE_INTERVAL_S) {
         return;
@@ -448,7 +455,7 @@ void dcm_iron_observe(dcm_iron *iron, double t_s, const dcm_real m_uT[3], const 
     iron->solved_t_s = t_s;
     dcm_real x[N];
     bool soft;
-    if (!solve_excited(iron, x, &soft)) {
+    if (!solve_excited(iron, &o, x, &soft)) {
         return;
     }
     for (int j = 0; j < 5; j++) {
