@@ -130,14 +130,14 @@ void dcm_from_euler(dcm_real roll_rad, dcm_real pitch_rad, dcm_real yaw_rad, dcm
 }
 
 /* atan2 of n pairs, to within a few ulp (every replayed sample needs three): 4.7 ns a pair
- * in x86-64's baseline vectors, 2.3 with AVX2, against glibc's 10.9. Branch-free, so a compiler takes several pairs per
- * instruction (GCC needs -fno-trapping-math to turn the selects into vector ones). With
- * lo, hi the smaller and larger of |y|, |x|, atan(lo / hi) is atan u, or pi/4 + atan u with
- * u = (lo - hi) / (lo + hi) when lo / hi > tan(pi/8): one division, |u| <= tan(pi/8), and
- * atan u = u P(u^2) with P a Chebyshev fit (relative error 3.5e-17 in double, 6.3e-10 in
- * single precision). Where the processor has wider vectors than its baseline (x86-64 with
- * AVX2, picked when the library loads) a second copy uses them: the same IEEE operations
- * (AVX2 without FMA), so the same results. */
+ * in x86-64's baseline vectors, 2.3 with AVX2, against glibc's 10.9. Branch-free, so a
+ * compiler takes several pairs per instruction (GCC needs -fno-trapping-math to turn the
+ * selects into vector ones). With lo, hi the smaller and larger of |y|, |x|, atan(lo / hi)
+ * is atan u, or pi/4 + atan u with u = (lo - hi) / (lo + hi) when lo / hi > tan(pi/8): one
+ * division, |u| <= tan(pi/8), and atan u = u P(u^2) with P a Chebyshev fit (relative error
+ * 3.5e-17 in double, 6.3e-10 in single precision). Where the processor has wider vectors
+ * than its baseline (x86-64 with AVX2, picked when the library loads) a second copy uses
+ * them: the same IEEE operations (AVX2 without FMA), so the same results. */
 #ifdef DCM_SINGLE_PRECISION
 #define ATAN_TERMS 6
 static const dcm_real ATAN_POLY[ATAN_TERMS] = {
@@ -169,15 +169,15 @@ static void atan2_n(const dcm_real *restrict y, const dcm_real *restrict x, dcm_
         dcm_real ay = dcm_fabs(y[i]), ax = dcm_fabs(x[i]);
         bool steep = ay > ax;
         dcm_real hi = steep ? ay : ax, lo = steep ? ax : ay;
-        bool past_eighth = lo > DCM_REAL(0.41421356237309503) * hi;
-        dcm_real num = past_eighth ? lo - hi : lo, den = past_eighth ? lo + hi : hi;
+        bool past_pi_8 = lo > DCM_REAL(0.41421356237309503) * hi;
+        dcm_real num = past_pi_8 ? lo - hi : lo, den = past_pi_8 ? lo + hi : hi;
         dcm_real u = num / (den > DCM_REAL(0) ? den : DCM_REAL(1)); /* atan2(0, 0) = 0 */
         dcm_real z = u * u;
         dcm_real p = ATAN_POLY[0];
         for (int k = 1; k < ATAN_TERMS; k++) {
             p = p * z + ATAN_POLY[k];
         }
-        dcm_real a = (past_eighth ? DCM_REAL(0.78539816339744831) : DCM_REAL(0)) + u * p;
+        dcm_real a = (past_pi_8 ? DCM_REAL(0.78539816339744831) : DCM_REAL(0)) + u * p;
         a = steep ? DCM_REAL(1.5707963267948966) - a : a;
         a = x[i] < DCM_REAL(0) ? DCM_REAL(3.141592653589793) - a : a;
         angle_rad[i] = y[i] < DCM_REAL(0) ? -a : a;
