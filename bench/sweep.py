@@ -233,10 +233,8 @@ def format_report(rep: SweepReport) -> str:
     return "\n".join(lines)
 
 
-def _geometric(x: list[Value]) -> bool:
+def _geometric(x: list[float]) -> bool:
     """Numbers spaced by a constant ratio (a log: sweep), drawn on a log axis."""
-    if any(isinstance(v, str) for v in x):
-        return False
     return len(x) > 2 and min(x) > 0 and bool(np.allclose(np.diff(np.log(x)), math.log(x[1] / x[0]), rtol=1e-3))
 
 
@@ -262,7 +260,7 @@ def plot(rep: SweepReport, out_dir: Path) -> list[Path]:
         ax.plot(x, [rep.common[i] for i in idx], "k--" if figure else "k-o", lw=1.5 if figure else 2.5, label="mean (all scenarios)")
         if best and name in best[0]:
             ax.axvline(best[0][name], color="k", ls=":", lw=1)
-        if _geometric(x):
+        if not named and _geometric(x):
             ax.set_xscale("log")
         held = {k: v for k, v in rep.points[idx[0]].items() if k != name}
         if held:

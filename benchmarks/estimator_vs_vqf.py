@@ -95,15 +95,12 @@ def _bench_streams(n: int, cache: Cache) -> dict[str, np.ndarray]:
     }
 
 
-def _print(timings: dict[str, float], n: int, ours: str, refs: tuple[str, ...],
-           printed: dict[str, float] | None = None) -> None:
-    """Each timing's rate, then the ratios of ours to each reference (among ``printed`` when
-    those timings have been printed already)."""
+def _print(timings: dict[str, float], n: int, ratios: tuple[tuple[str, str], ...]) -> None:
+    """Each timing's rate, then the ratio of each (ours, reference) pair."""
     for name, seconds in timings.items():
         print(f"  {name:44s} {n / seconds / 1e6:7.2f} M samples/s  ({seconds * 1e3:7.1f} ms)")
-    all_timings = printed if printed is not None else timings
-    for ref in refs:
-        print(f"ratio {ours} / {ref}: {all_timings[ref] / all_timings[ours]:.1f}x")
+    for ours, ref in ratios:
+        print(f"ratio {ours} / {ref}: {timings[ref] / timings[ours]:.1f}x")
 
 
 def _first_call_s(name: str, n: int) -> float:
@@ -192,8 +189,9 @@ def main() -> None:
         "vqf offlineVQF, 9-axis": best_of(vqf_offline, args.repeat),
         "vqf VQF.updateBatch, 6-axis": best_of(vqf_6d, args.repeat),
     }
-    _print(timings, n, "estimator.replay, 9-axis, double", ("vqf VQF.updateBatch, 9-axis", "vqf offlineVQF, 9-axis"))
-    _print({}, n, "estimator.replay, 6-axis, double", ("vqf VQF.updateBatch, 6-axis",), timings)
+    ours_9d, ours_6d = "estimator.replay, 9-axis, double", "estimator.replay, 6-axis, double"
+    _print(timings, n, ((ours_9d, "vqf VQF.updateBatch, 9-axis"), (ours_9d, "vqf offlineVQF, 9-axis"),
+                        (ours_6d, "vqf VQF.updateBatch, 6-axis")))
 
     streams = _bench_streams(args.samples, Cache(args.cache_dir))
     imu_t, gyro, accel = streams.pop("imu_t_s"), streams.pop("gyro_rad_s"), streams.pop("accel_m_s2")
@@ -209,11 +207,11 @@ def main() -> None:
         "vqf VQF.updateBatch, bench streams, 9-axis": best_of(lambda: VQF(bench_dt).updateBatch(gyro, accel, held_mag),
                                                               args.repeat),
     }
-    _print(bench_timings, len(imu_t), "estimator.replay, bench streams, GPS+baro",
-           ("vqf VQF.updateBatch, bench streams, 9-axis",))
+    _print(bench_timings, len(imu_t), (("estimator.replay, bench streams, GPS+baro",
+                                        "vqf VQF.updateBatch, bench streams, 9-axis"),))
 
     print(f"\n{n} samples as above, the first call of each in a fresh process")
-    _print(first_calls, n, "estimator.replay, 9-axis, double", ("vqf VQF.updateBatch, 9-axis",))
+    _print(first_calls, n, (("estimator.replay, 9-axis, double", "vqf VQF.updateBatch, 9-axis"),))
 
 
 if __name__ == "__main__":
