@@ -61,9 +61,11 @@ def run_dcm(
         model = {"mag_field_uT": float(np.linalg.norm(field)),
                  "mag_inclination_rad": float(np.arctan2(field[2], np.hypot(field[0], field[1])))}
     config = estimator.DcmConfig(**{"mag_declination_rad": meas.meta["mag_declination_rad"], **model, **overrides})
+    mag_uT = meas.mag_uT
     if mag_calibration is not None:
         config = mag_calibration.configure(config)
-    streams = {"mag_t_s": meas.mag_t_s, "mag_uT": meas.mag_uT} if use_mag else {}
+        mag_uT = mag_calibration.without_motor(mag_uT, meas.mag_throttle)  # the driver's part: it knows the throttle
+    streams = {"mag_t_s": meas.mag_t_s, "mag_uT": mag_uT} if use_mag else {}
     if use_gps:
         streams.update(
             gps_t_s=meas.gps_available_t_s,
@@ -271,7 +273,7 @@ def _calibrated(fn: EstimatorFn, mag: MagCalibration | None, imu: ImuCalibration
     """Any estimator given calibrated readings, as a flight controller's sensor driver passes
     them on (the DCM takes its calibrations itself: the magnetometer's seeds its iron learner)."""
     def run(meas: Measurements) -> Estimate:
-        readings = meas if mag is None else dataclasses.replace(meas, mag_uT=mag.apply(meas.mag_uT))
+        readings = meas if mag is None else dataclasses.replace(meas, mag_uT=mag.apply(meas.mag_uT, meas.mag_throttle))
         return fn(readings) if imu is None else imu.run(fn, readings)
 
     return run

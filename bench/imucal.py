@@ -47,6 +47,7 @@ from contracts import (
     read_json_document,
 )
 
+from .mag_motor import find_run_up
 from .magcal import CalibrationError, field_array, quality_figures, save_document
 
 FORMAT = "imu_calibration"
@@ -214,6 +215,9 @@ def fit(meas: Measurements, truth: Truth, source: str = "") -> ImuCalibration:
     a, g = np.asarray(meas.accel_m_s2, dtype=np.float64), np.asarray(meas.gyro_rad_s, dtype=np.float64)
     ok = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(g), axis=1)
     ok &= ~_clipped(a, f) & ~_clipped(g, w)
+    run_up = find_run_up(truth.t_s, truth.throttle)
+    if run_up is not None:  # the compass's calibration (bench.mag_motor): the motor's vibration is not the IMU's
+        ok &= (t < truth.t_s[run_up[0]]) | (t > truth.t_s[run_up[1] - 1])
     if int(ok.sum()) < MIN_SAMPLES:
         raise CalibrationError(f"{int(ok.sum())} finite IMU samples, at least {MIN_SAMPLES} needed")
     f, w, a, g = f[ok], w[ok], a[ok], g[ok]

@@ -20,6 +20,11 @@ Quality figures: the RMS of ``|m_corrected| - B`` (uT and as a fraction of B), t
 coverage (fraction of a 20-cell partition of directions holding samples), and the condition
 number of the fit's (scaled) design matrix. Data covering too little of the sphere are
 refused with a message saying which directions are missing and how to turn the sensor.
+
+Where the readings hold a motor run-up (the unit still, the throttle up and back), the
+motor's interference is fitted first (``bench.mag_motor``) and taken off every reading
+before the iron is fitted; the calibration holds it, and the driver takes ``throttle *
+motor_uT`` off each reading.
 """
 
 from __future__ import annotations
@@ -36,6 +41,8 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from contracts import read_json_document, write_atomically
+
+from .mag_motor import fit_motor
 
 if TYPE_CHECKING:
     from estimator import DcmConfig
@@ -57,7 +64,8 @@ class CalibrationError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class MagCalibration:
-    """Hard and soft iron: ``m_corrected = soft_iron @ (m - hard_iron_uT)``, body axes, uT."""
+    """Hard and soft iron, and the motor's interference where a run-up measured it:
+    ``m_corrected = soft_iron @ (m - hard_iron_uT - throttle * motor_uT)``, body axes, uT."""
 
     hard_iron_uT: np.ndarray  # (3,), the ellipsoid's centre
     soft_iron: np.ndarray  # (3, 3), symmetric R_T
@@ -68,22 +76,38 @@ class MagCalibration:
     n_samples: int
     refined: bool  # Levenberg-Marquardt refinement ran
     source: str = ""
+    motor_uT: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))  # (3,), raw axes, at full throttle
+    motor_rms_uT: float = math.nan  # the run-up's readings about their lines (nan: no run-up)
 
     @property
     def rms_ratio(self) -> float:
         return self.rms_uT / self.field_uT
 
-    def apply(self, mag_uT: np.ndarray) -> np.ndarray:
-        """Corrected readings, (N, 3)."""
-        return (np.asarray(mag_uT, dtype=np.float64) - self.hard_iron_uT) @ self.soft_iron.T
+    def apply(self, mag_uT: np.ndarray, throttle: np.ndarray | None = None) -> np.ndarray:
+        """Corrected readings, (N, 3); ``throttle`` (N,) 0..1 at each, where known (None
+        leaves the motor's interference in)."""
+        return (self.without_motor(mag_uT, throttle) - self.hard_iron_uT) @ self.soft_iron.T
+
+    def without_motor(self, mag_uT: np.ndarray, throttle: np.ndarray | None) -> np.ndarray:
+        """Raw readings (N, 3) with the motor's interference at ``throttle`` (N,) taken off:
+        the compass driver's part, for an estimator that applies the hard and soft iron
+        itself (``configure``). Unchanged where the throttle is unknown (None)."""
+        m = np.asarray(mag_uT, dtype=np.float64)
+        if throttle is None or not np.any(self.motor_uT):
+            return m
+        thr = np.asarray(throttle, dtype=np.float64)
+        if thr.shape != m.shape[:1]:
+            raise ValueError(f"mag_throttle has shape {thr.shape}, the magnetometer readings {m.shape}: one throttle per reading")
+        return m - thr[:, None] * self.motor_uT
 
     def to_dict(self) -> dict:
         return {
             "kind": FORMAT,
             "version": FORMAT_VERSION,
-            "model": "m_corrected = soft_iron @ (m_raw - hard_iron_uT), body axes",
+            "model": "m_corrected = soft_iron @ (m_raw - hard_iron_uT - throttle * motor_uT_full_throttle), body axes",
             "hard_iron_uT": self.hard_iron_uT.tolist(),
             "soft_iron": self.soft_iron.tolist(),
+            "motor_uT_full_throttle": self.motor_uT.tolist(),
             "field_uT": self.field_uT,
             "quality": {
                 "rms_uT": self.rms_uT,
@@ -92,6 +116,7 @@ class MagCalibration:
                 "condition_number": self.condition_number,
                 "n_samples": self.n_samples,
                 "refined": self.refined,
+                "motor_rms_uT": self.motor_rms_uT,
             },
             "source": self.source,
         }
@@ -112,10 +137,12 @@ class MagCalibration:
         field = field_array(path, doc, "field_uT", (), "a positive number (uT)")
         if not field > 0:
             raise CalibrationError(f"{path}: field_uT = {doc['field_uT']!r}: must be a positive number (uT)")
+        # files from before the motor fit have no motor term
+        motor = field_array(path, doc, "motor_uT_full_throttle", (3,), "3 numbers (uT)") if "motor_uT_full_throttle" in doc else np.zeros(3)
         quality = quality_figures(path, doc, (("rms_uT", float, math.nan), ("coverage", float, math.nan),
                                               ("condition_number", float, math.nan), ("n_samples", int, 0),
-                                              ("refined", bool, False)))
-        return cls(h, W, float(field), *quality, str(doc.get("source", "")))
+                                              ("refined", bool, False), ("motor_rms_uT", float, math.nan)))
+        return cls(h, W, float(field), *quality[:-1], str(doc.get("source", "")), motor, quality[-1])
 
     def configure(self, config: DcmConfig) -> DcmConfig:
         """``config`` set to apply this calibration to every reading before anything else."""
@@ -358,10 +385,21 @@ def reference_field_uT(meas) -> float:
 
 
 def calibrate_measurements(meas, field_uT: float | None = None, **kwargs) -> MagCalibration:
-    """Calibrate from a Measurements' magnetometer stream (reference field from its meta)."""
+    """Calibrate from a Measurements' magnetometer stream (reference field from its meta);
+    where it holds a motor run-up (``bench.mag_motor``), the motor's interference first, and
+    the iron from readings with it taken off."""
     B = reference_field_uT(meas) if field_uT is None else float(field_uT)
     kwargs.setdefault("source", str(meas.meta.get("source", "")))
-    return calibrate(meas.mag_uT, B, **kwargs)
+    if meas.mag_throttle is None:
+        return calibrate(meas.mag_uT, B, **kwargs)
+    try:
+        motor = fit_motor(meas.mag_t_s, meas.mag_uT, meas.mag_throttle)
+    except ValueError as exc:
+        raise CalibrationError(str(exc)) from None
+    if motor is None:
+        return calibrate(meas.mag_uT, B, **kwargs)
+    iron = calibrate(meas.mag_uT - meas.mag_throttle[:, None] * motor.interference_uT, B, **kwargs)
+    return dataclasses.replace(iron, motor_uT=motor.interference_uT, motor_rms_uT=motor.rms_uT)
 
 
 def compare_with_injected(cal: MagCalibration, meas) -> dict[str, float]:

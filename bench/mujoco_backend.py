@@ -85,6 +85,11 @@ class MujocoSettings(BaseModel):
     tumble_rate_deg_s: float = Field(default=45.0, gt=0.0, le=360.0, description="tumble: mean turn rate of each gimbal axis")
     sway_m: float = Field(default=0.05, ge=0.0, le=0.5, description="tumble: amplitude of the hand's translation")
     gimbal_turn_s: float = Field(default=6.0, ge=1.0, le=120.0, description="gimbal: duration of each full turn")
+    motor_run_up_s: float = Field(
+        default=0.0, ge=0.0, le=120.0,
+        description="gimbal: held level after the turns while the unit's motor runs up to full throttle and back "
+                    "(the compass-motor calibration's data); 0 = no run-up",
+    )
     attitude_step_deg: float = Field(default=30.0, ge=0.0, le=60.0, description="path: roll and pitch doublet amplitude")
     vibration_m_s2: float = Field(default=1.0, ge=0.0, le=30.0, description="path: each rotor's imbalance acceleration at full thrust")
     rotor_hz_max: float = Field(default=150.0, gt=0.0, le=1000.0, description="path: rotor speed at full thrust (rev/s)")
@@ -209,8 +214,12 @@ class _Tumble:
         return self.q0 + s * f, ds * f + s * fd, dds * f + 2 * ds * fd + s * fdd
 
 
+RUN_UP_SETTLE_S = 1.0  # held still after the last gimbal move before the motor starts (its readings anchor the fit)
+
+
 def _gimbal_programme(settings: MujocoSettings, q0: np.ndarray):
-    """Full turns about the outer, middle and inner axes, then inner turns at four tilts."""
+    """Full turns about the outer, middle and inner axes, then inner turns at four tilts, then
+    (motor_run_up_s) the motor run up and back, held level. Returns (reference, phases, run-up)."""
     seg = _Segments(q0)
     phases = []
     t = settings.rest_s
@@ -232,14 +241,27 @@ def _gimbal_programme(settings: MujocoSettings, q0: np.ndarray):
         move(None, 4, level + tilt_deg * DEG, tilt_s)
         move(f"turn-inner-at-{'m' if tilt_deg < 0 else 'p'}{abs(tilt_deg)}", 5, q[5] + 2 * math.pi, turn)
     move(None, 4, level, tilt_s)
-    return seg, phases
+    run_up = None
+    if settings.motor_run_up_s > 0:
+        start = t + RUN_UP_SETTLE_S  # the rig settled, and readings with the motor stopped before it
+        run_up = (start, settings.motor_run_up_s)
+        phases.append({"name": "motor-run-up", "start_s": start, "end_s": start + settings.motor_run_up_s})
+    return seg, phases, run_up
+
+
+def _run_up_throttle(run_up: tuple[float, float] | None, t: float) -> float:
+    """The throttle of a run-up (start_s, duration_s): sin^2 from 0 to 1 and back, smooth at
+    both ends, so the motor's current sweeps every level once up and once down."""
+    if run_up is None or not run_up[0] < t < run_up[0] + run_up[1]:
+        return 0.0
+    return math.sin(math.pi * (t - run_up[0]) / run_up[1]) ** 2
 
 
 class _RigController:
     """Computed torque: tau = M (qdd_ref + kp e + kd e') + qfrc_bias, on all six joints."""
 
-    def __init__(self, model, reference, natural_hz: float = 8.0):
-        self.model, self.ref = model, reference
+    def __init__(self, model, reference, run_up: tuple[float, float] | None = None, natural_hz: float = 8.0):
+        self.model, self.ref, self.run_up = model, reference, run_up
         wn = 2 * math.pi * natural_hz
         self.kp, self.kd = wn * wn, 2.0 * wn
         self.M = np.zeros((model.nv, model.nv))
@@ -249,22 +271,23 @@ class _RigController:
         mujoco.mj_fullM(self.model, data, self.M)
         acc = qdd + self.kp * (q - data.qpos) + self.kd * (qd - data.qvel)
         data.ctrl[:] = self.M @ acc + data.qfrc_bias
-        return 0.0
+        return _run_up_throttle(self.run_up, t)
 
 
 def _rig(settings: MujocoSettings, model, data, heading_deg: float, seed: int):
     q0 = np.zeros(6)
     q0[3] = -heading_deg * DEG  # outer gimbal about z up: heading (clockwise from north) is minus
+    run_up = None
     if settings.programme == "tumble":
         ref = _Tumble(settings, q0, seed)
         phases = [{"name": "tumble", "start_s": settings.rest_s, "end_s": math.inf}]
     else:
-        ref, phases = _gimbal_programme(settings, q0)
+        ref, phases, run_up = _gimbal_programme(settings, q0)
     if settings.rest_s > 0:
         phases.insert(0, {"name": "rest", "start_s": 0.0, "end_s": settings.rest_s})
     q, qd, _ = ref(0.0)
     data.qpos[:], data.qvel[:] = q, qd
-    return _RigController(model, ref), phases
+    return _RigController(model, ref, run_up), phases
 
 
 # --- the quadrotor ---------------------------------------------------------------------

@@ -713,7 +713,7 @@ def crop(truth: Truth, meas: Measurements, start_s: float | None, end_s: float |
         meta={**truth.meta, "phases": phases, "cropped_s": [start_s, end_s]},
     )
     groups = {"imu_t_s": ("gyro_rad_s", "accel_m_s2", "injected_gyro_bias_rad_s", "injected_accel_bias_m_s2", "imu_temperature_k"),
-              "mag_t_s": ("mag_uT", "injected_mag_offset_uT", "injected_mag_disturbance_ned_uT"),
+              "mag_t_s": ("mag_uT", "mag_throttle", "injected_mag_offset_uT", "injected_mag_disturbance_ned_uT"),
               "baro_t_s": ("baro_pressure_pa", "injected_baro_offset_pa"),
               "gps_available_t_s": ("gps_t_s", "gps_pos_ned_m", "gps_vel_ned_m_s", "gps_fix_type", "gps_lat_deg", "gps_lon_deg",
                                     "gps_alt_m", "gps_speed_m_s", "gps_course_rad", "gps_climb_m_s", "gps_h_acc_m", "gps_v_acc_m",

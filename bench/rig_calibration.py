@@ -67,12 +67,12 @@ def calibrated(meas: Measurements, mag: MagCalibration, imu: imucal.ImuCalibrati
     biases = imu.apply(dataclasses.replace(meas, accel_m_s2=meas.injected_accel_bias_m_s2,
                                            gyro_rad_s=meas.injected_gyro_bias_rad_s))
     changes = {
-        "mag_uT": mag.apply(meas.mag_uT),
+        "mag_uT": mag.apply(meas.mag_uT, meas.mag_throttle),
         "injected_accel_bias_m_s2": biases.accel_m_s2,
         "injected_gyro_bias_rad_s": biases.gyro_rad_s,
     }
     if meas.injected_mag_offset_uT is not None:
-        changes["injected_mag_offset_uT"] = mag.apply(meas.injected_mag_offset_uT)
+        changes["injected_mag_offset_uT"] = mag.apply(meas.injected_mag_offset_uT, meas.mag_throttle)
     inj = dict(meas.meta.get("injected", {}))
     if "accel_gain_matrix" in inj:
         inj.update(
@@ -87,7 +87,7 @@ def calibrated(meas: Measurements, mag: MagCalibration, imu: imucal.ImuCalibrati
         inj.update(
             mag_hard_iron_uT=mag.apply(inj["mag_hard_iron_uT"]).tolist(),
             mag_soft_iron=(W @ np.asarray(inj["mag_soft_iron"])).tolist(),
-            mag_interference_uT_full_throttle=(W @ np.asarray(inj["mag_interference_uT_full_throttle"])).tolist(),
+            mag_interference_uT_full_throttle=(W @ (np.asarray(inj["mag_interference_uT_full_throttle"]) - mag.motor_uT)).tolist(),
         )
     meta = {**meas.meta, "injected": inj, "calibration": {"mag": mag.to_dict(), "imu": imu.to_dict()}}
     return dataclasses.replace(out, **changes, meta=meta)

@@ -4,12 +4,14 @@
    body z for two turns) for the DCM with GPS aiding, the DCM without it and VQF, all on the
    same Measurements, over several seeds; then the same with the tactical IMU profile. To
    separate what the consumer parts cost from what the estimator does, the DCM again with the
-   injected errors calibrated away (the compass's iron, then the accelerometer's offset, scale
-   and misalignment, then the gyro's scale and misalignment), and the accelerometer floor:
-   the tilt the accelerometer's errors alone put on the turn's specific force. Then the
+   injected errors calibrated away (the compass's iron and motor interference, then the
+   accelerometer's offset, scale and misalignment, then the gyro's scale and misalignment),
+   and the accelerometer floor: the tilt the accelerometer's errors alone put on the turn's
+   specific force. Then the
    unit as a user would calibrate it: ``bench calibrate`` on the rig's gimbal programme
-   flown with this unit (the compass, then the IMU too), as a flight controller's set-up has
-   its accelerometer calibrated before the first flight.
+   flown with this unit (the compass, its iron and, from the programme's motor run-up, the
+   motor's interference; then the IMU too), as a flight controller's set-up has its compass
+   and accelerometer calibrated before the first flight.
 2. The accelerometer offset the DCM ended with against the injected one, and against the
    accelerometer's whole error (scale and misalignment acting on the specific force too);
    with the rig's calibrations, what the DCM adds to the calibrated offset is the drift.
@@ -73,11 +75,12 @@ def _rms_deg(x: np.ndarray) -> float:
 
 
 def _injected_calibration(meas: Measurements) -> MagCalibration:
-    """The compass calibration a perfect ``bench calibrate`` of this very unit would give."""
+    """The compass calibration a perfect ``bench calibrate`` of this very unit would give
+    (its motor run-up included)."""
     inj = meas.meta["injected"]
     field = float(np.linalg.norm(meas.meta["earth_field_ned_uT"]))
     return MagCalibration(np.asarray(inj["mag_hard_iron_uT"]), np.linalg.inv(np.asarray(inj["mag_soft_iron"])), field,
-                          0.0, 1.0, 1.0, 0, False, "injected")
+                          0.0, 1.0, 1.0, 0, False, "injected", np.asarray(inj["mag_interference_uT_full_throttle"]), 0.0)
 
 
 def _accel_calibrated(meas: Measurements) -> Measurements:
@@ -128,8 +131,9 @@ def inclination_table(seeds: list[int], cache: Cache) -> None:
           "  the DCM with GPS aiding / without it / VQF;\n"
           "  calibrated: the DCM with GPS given the compass / it and the accelerometer / all three (the gyro's scale\n"
           "  and misalignment too) calibrated, perfectly (the injected values);\n"
-          "  rig: the same with what bench calibrate fits on the rig's gimbal programme for this unit: the compass /\n"
-          "  it and the IMU (accelerometer offset, both gain matrices and temperature coefficients);\n"
+          "  rig: the same with what bench calibrate fits on the rig's gimbal programme for this unit: the compass\n"
+          "  (iron, and motor interference from the run-up) / it and the IMU (accelerometer offset, both gain\n"
+          "  matrices and temperature coefficients);\n"
           "  floor: the tilt the accelerometer's injected errors put on the turn's specific force (misalignment alone)")
     for profile in (None, "tactical"):
         for seed in seeds:

@@ -248,6 +248,10 @@ class Measurements(_Contract):
     up positive), and the receiver's reported accuracies ``gps_h_acc_m`` (horizontal, radial
     RMS), ``gps_v_acc_m`` (vertical RMS) and ``gps_s_acc_m_s`` (horizontal speed, RMS).
 
+    ``mag_throttle`` (optional, per mag sample, 0..1): the throttle the flight controller
+    commanded when the sample was read, which its compass driver needs to take the motor's
+    interference out (a compass-motor calibration's correction scales with it).
+
     ``injected_*`` fields are the true errors the sensor layer put in, per sample of their
     stream, so scores can compare the estimator's internal estimates with them; the estimator
     never reads them:
@@ -288,6 +292,7 @@ class Measurements(_Contract):
     optional: ClassVar[frozenset[str]] = frozenset(
         {
             "imu_temperature_k",
+            "mag_throttle",
             "gps_fix_type",
             "gps_lat_deg",
             "gps_lon_deg",
@@ -319,6 +324,7 @@ class Measurements(_Contract):
     injected_gyro_bias_rad_s: np.ndarray
     injected_accel_bias_m_s2: np.ndarray
     imu_temperature_k: np.ndarray | None = None  # K, the IMU's temperature sensor, per IMU sample
+    mag_throttle: np.ndarray | None = None  # 0..1, the commanded throttle, per mag sample
     gps_fix_type: np.ndarray | None = None  # 3 = 3-D fix, per fix
     gps_lat_deg: np.ndarray | None = None
     gps_lon_deg: np.ndarray | None = None

@@ -15,6 +15,8 @@ from __future__ import annotations
 import datetime as dt
 import math
 
+import numpy as np
+
 from contracts import Measurements, Truth
 
 from .barometer import simulate_baro
@@ -74,6 +76,7 @@ def simulate(
         accel_m_s2=imu["accel_m_s2"],
         mag_t_s=t[mi],
         mag_uT=mag["mag_uT"],
+        mag_throttle=np.clip(truth.throttle[mi], 0.0, 1.0),
         baro_t_s=t[bi],
         baro_pressure_pa=baro["pressure_pa"],
         gps_t_s=gps["t_s"],
