@@ -150,6 +150,11 @@ def _cmd_calibrate(args) -> int:
         f"  corrected magnitude RMS error {cal.rms_uT:.3f} uT ({cal.rms_ratio * 100:.2f} %), "
         f"coverage {cal.coverage * 100:.0f} %, condition number {cal.condition_number:.3g}"
     )
+    if np.any(cal.motor_uT):
+        print(f"  motor (uT at full throttle) {_fmt(cal.motor_uT)}, from the run-up; its readings about their lines "
+              f"{cal.motor_rms_uT:.3f} uT RMS")
+    else:
+        print("  motor: no run-up in the readings (the motor's interference stays in them)")
     if "injected" in meas.meta and "mag_hard_iron_uT" in meas.meta["injected"]:
         e = compare_with_injected(cal, meas)
         print(
@@ -157,6 +162,9 @@ def _cmd_calibrate(args) -> int:
             f"({e['hard_iron_error_ratio'] * 100:.2f} % of the field), soft iron {e['soft_iron_error_ratio'] * 100:.2f} % "
             "(relative Frobenius)"
         )
+        if "mag_interference_uT_full_throttle" in meas.meta["injected"] and np.any(cal.motor_uT):
+            err = np.linalg.norm(cal.motor_uT - np.asarray(meas.meta["injected"]["mag_interference_uT_full_throttle"]))
+            print(f"  motor {err:.3f} uT off the injected interference")
     cal.save(args.output)
     print(f"wrote {args.output} (use it: --estimator dcm:mag_calibration={args.output})")
     return EXIT_OK

@@ -60,6 +60,9 @@ def run_dcm(
         field = np.asarray(meas.meta["earth_field_ned_uT"], dtype=float)
         model = {"mag_field_uT": float(np.linalg.norm(field)),
                  "mag_inclination_rad": float(np.arctan2(field[2], np.hypot(field[0], field[1])))}
+    # readings a driver calibrated (calibration = "rig") count as a calibrated compass's
+    if "mag" in meas.meta.get("calibration", {}):
+        model["mag_readings_calibrated"] = True
     config = estimator.DcmConfig(**{"mag_declination_rad": meas.meta["mag_declination_rad"], **model, **overrides})
     mag_uT = meas.mag_uT
     if mag_calibration is not None:

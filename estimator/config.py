@@ -147,14 +147,19 @@ class DcmConfig:
     # mag_soft_iron_matrix @ (m - mag_hard_iron_uT) before use; soft iron row-major, 9 numbers.
     mag_hard_iron_uT: tuple[float, float, float] = (0.0, 0.0, 0.0)
     mag_soft_iron_matrix: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    # The readings come calibrated (a driver applied a calibration first): the compass counts
+    # as calibrated, as with one above.
+    mag_readings_calibrated: bool = False
 
     def __post_init__(self) -> None:
         for name, count in _ARRAY_FIELDS.items():
             object.__setattr__(self, name, _finite_tuple(name, getattr(self, name), count))
         if not np.linalg.det(np.reshape(self.mag_soft_iron_matrix, (3, 3))) > 1e-3:
             raise ValueError(f"DcmConfig.mag_soft_iron_matrix must have a positive determinant, got {self.mag_soft_iron_matrix!r}")
+        if not isinstance(self.mag_readings_calibrated, bool):
+            raise ValueError(f"DcmConfig.mag_readings_calibrated must be True or False, got {self.mag_readings_calibrated!r}")
         for f in dataclasses.fields(self):
-            if f.name in _ARRAY_FIELDS:
+            if f.name in _ARRAY_FIELDS or f.name == "mag_readings_calibrated":
                 continue
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(value):
@@ -248,9 +253,9 @@ class DcmConfig:
             if not 0 <= getattr(self, name) <= 1:
                 raise ValueError(f"DcmConfig.{name} must be within 0..1, got {getattr(self, name)!r}")
 
-    def as_dict(self) -> dict[str, float | list[float]]:
+    def as_dict(self) -> dict[str, float | bool | list[float]]:
         """Field name -> value: JSON-able, and the form the C binding takes."""
-        # Shallow: every value is a float or a tuple of floats (asdict's deep copy of each,
+        # Shallow: every value is a float, a bool or a tuple of floats (asdict's deep copy of each,
         # twice a replay, cost as much as a thousand samples of the C loop).
         return {f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v for f in dataclasses.fields(self)}
 

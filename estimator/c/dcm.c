@@ -86,6 +86,7 @@ dcm_settings dcm_settings_default(void)
             s.mag_soft_iron_matrix[i][j] = i == j ? DCM_REAL(1) : DCM_REAL(0);
         }
     }
+    s.mag_readings_calibrated = false;
     return s;
 }
 
@@ -203,7 +204,7 @@ bool dcm_init(dcm_state *state, const dcm_settings *settings)
     state->spin_integral_limit2 = s->spin_integral_limit_rad_s * s->spin_integral_limit_rad_s;
     state->rejection_spin_limit2 = s->rejection_spin_limit_rad_s * s->rejection_spin_limit_rad_s;
     state->turn_trust_rate2 = s->turn_trust_rate_rad_s * s->turn_trust_rate_rad_s;
-    state->compass_calibrated = s->mag_iron_memory_s <= DCM_REAL(0);
+    state->compass_calibrated = s->mag_readings_calibrated || s->mag_iron_memory_s <= DCM_REAL(0);
     for (int i = 0; i < 3; i++) {
         state->compass_calibrated = state->compass_calibrated || s->mag_hard_iron_uT[i] != DCM_REAL(0);
         for (int j = 0; j < 3; j++) {
@@ -732,8 +733,8 @@ static bool course_error(const dcm_state *state, double t_meas, const dcm_real v
  * tilt, would become a tilt error of that error x tan(bank) (a 45 deg bank: the whole
  * error), and one about nearly the field's own direction, which the compass then cannot see
  * once its iron is learnt. Not in start-up, which finds the gyro offset, and not where the
- * settings say the compass is calibrated: a calibration in them, or the learner off
- * (mag_iron_memory_s 0). */
+ * settings say the compass is calibrated: a calibration in them or applied to the readings
+ * (mag_readings_calibrated), or the learner off (mag_iron_memory_s 0). */
 static bool compass_unproven(const dcm_state *state)
 {
     return !state->compass_calibrated && !state->diag.in_startup &&

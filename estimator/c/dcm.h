@@ -202,6 +202,10 @@ typedef struct {
      * the online learner above then learns only what remains (a changed payload, drift). */
     dcm_real mag_hard_iron_uT[3];        /* 0, 0, 0 */
     dcm_real mag_soft_iron_matrix[3][3];        /* identity; must have a positive determinant */
+    /* The readings come calibrated already (a driver applied a calibration before them, as
+     * a flight controller's compass driver does): the compass counts as calibrated then, as
+     * with a calibration above. */
+    bool mag_readings_calibrated;        /* false */
     /* Complementary filter of velocity and position, gains per second of fix interval:
      * velocity towards GPS velocity, position towards GPS position, velocity from the
      * position innovation. With a barometer, vertical position follows it alone (its

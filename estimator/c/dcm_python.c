@@ -93,19 +93,31 @@ static dcm_real *array_setting_ref(dcm_settings *s, size_t i)
     return (dcm_real *)((char *)s + ARRAY_SETTINGS[i].offset);
 }
 
+/* The settings that are true or false. */
+static const field BOOL_SETTINGS[] = {SETTING(mag_readings_calibrated)};
+#define N_BOOL_SETTINGS (sizeof BOOL_SETTINGS / sizeof BOOL_SETTINGS[0])
+
+static bool *bool_setting_ref(dcm_settings *s, size_t i)
+{
+    return (bool *)((char *)s + BOOL_SETTINGS[i].offset);
+}
+
 static PyObject *settings_to_dict(dcm_settings s)
 {
     PyObject *dict = PyDict_New();
-    for (size_t i = 0; dict && i < N_SETTINGS + N_ARRAY_SETTINGS; i++) {
+    for (size_t i = 0; dict && i < N_SETTINGS + N_BOOL_SETTINGS + N_ARRAY_SETTINGS; i++) {
         PyObject *v;
         const char *name;
         if (i < N_SETTINGS) {
             name = SETTINGS_FIELDS[i].name;
             v = PyFloat_FromDouble((double)*setting_ref(&s, i));
+        } else if (i < N_SETTINGS + N_BOOL_SETTINGS) {
+            name = BOOL_SETTINGS[i - N_SETTINGS].name;
+            v = PyBool_FromLong(*bool_setting_ref(&s, i - N_SETTINGS));
         } else {
-            const array_field *f = &ARRAY_SETTINGS[i - N_SETTINGS];
+            const array_field *f = &ARRAY_SETTINGS[i - N_SETTINGS - N_BOOL_SETTINGS];
             name = f->name;
-            PyObject *t = real_tuple(array_setting_ref(&s, i - N_SETTINGS), f->count);
+            PyObject *t = real_tuple(array_setting_ref(&s, i - N_SETTINGS - N_BOOL_SETTINGS), f->count);
             v = t ? PySequence_List(t) : NULL; /* lists, as the values read back from JSON */
             Py_XDECREF(t);
         }
@@ -168,6 +180,18 @@ static int settings_from_object(PyObject *obj, dcm_settings *out)
             if (array_from_object(value, name, array_setting_ref(out, a), ARRAY_SETTINGS[a].count) < 0) {
                 return -1;
             }
+            continue;
+        }
+        size_t b = 0;
+        while (name && b < N_BOOL_SETTINGS && strcmp(name, BOOL_SETTINGS[b].name) != 0) {
+            b++;
+        }
+        if (name && b < N_BOOL_SETTINGS) {
+            if (!PyBool_Check(value)) {
+                PyErr_Format(PyExc_ValueError, "setting %s must be True or False, got %R", name, value);
+                return -1;
+            }
+            *bool_setting_ref(out, b) = value == Py_True;
             continue;
         }
         size_t i = 0;

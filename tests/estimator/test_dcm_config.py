@@ -25,7 +25,7 @@ def test_every_field_carries_its_unit():
     # "_matrix" a dimensionless matrix (the soft-iron correction)
     units = ("_per_s", "_per_s2", "_m_s2", "_rad", "_rad_s", "_s", "_uT", "_ratio", "_m", "_m_s", "_pa", "_matrix")
     for f in dataclasses.fields(estimator.DcmConfig):
-        assert f.name.endswith(units), f.name
+        assert f.name.endswith(units) or f.type == "bool", f.name  # a flag has no unit
 
 
 @pytest.mark.parametrize(
@@ -40,6 +40,7 @@ def test_every_field_carries_its_unit():
         ("mag_hard_iron_uT", (1.0, 2.0), r"mag_hard_iron_uT must be 3 finite numbers, got \(1.0, 2.0\)"),
         ("mag_soft_iron_matrix", (1.0,) * 9, "mag_soft_iron_matrix must have a positive determinant"),
         ("mag_iron_memory_s", -1.0, "mag_iron_memory_s must be >= 0, got -1.0"),
+        ("mag_readings_calibrated", 1, "mag_readings_calibrated must be True or False, got 1"),
         ("mag_iron_min_turn_rad", 0.0, r"mag_iron_min_turn_rad must be within 0..pi \(exclusive\), got 0.0"),
         ("mag_field_uT", -48.0, "mag_field_uT must be >= 0, got -48.0"),
         ("mag_inclination_rad", 2.0, r"mag_inclination_rad must be within -pi/2..pi/2, got 2.0"),
@@ -56,3 +57,5 @@ def test_the_core_refuses_what_the_config_refuses():
         _dcm64.Estimator({"no_such_gain": 1.0})
     with pytest.raises(ValueError, match="out of range"):
         _dcm32.Estimator({"max_dt_s": -1.0})
+    with pytest.raises(ValueError, match=r"setting mag_readings_calibrated must be True or False, got 1\.0"):
+        _dcm64.Estimator({"mag_readings_calibrated": 1.0})
