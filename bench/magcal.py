@@ -97,7 +97,8 @@ class MagCalibration:
             return m
         thr = np.asarray(throttle, dtype=np.float64)
         if thr.shape != m.shape[:1]:
-            raise ValueError(f"mag_throttle has shape {thr.shape}, the magnetometer readings {m.shape}: one throttle per reading")
+            raise ValueError(f"mag_throttle has shape {thr.shape}, the magnetometer readings {m.shape}: "
+                             "one throttle per reading")
         return m - thr[:, None] * self.motor_uT
 
     def to_dict(self) -> dict:
@@ -137,8 +138,9 @@ class MagCalibration:
         field = field_array(path, doc, "field_uT", (), "a positive number (uT)")
         if not field > 0:
             raise CalibrationError(f"{path}: field_uT = {doc['field_uT']!r}: must be a positive number (uT)")
-        # files from before the motor fit have no motor term
-        motor = field_array(path, doc, "motor_uT_full_throttle", (3,), "3 numbers (uT)") if "motor_uT_full_throttle" in doc else np.zeros(3)
+        motor = np.zeros(3)  # files from before the motor fit have no motor term
+        if "motor_uT_full_throttle" in doc:
+            motor = field_array(path, doc, "motor_uT_full_throttle", (3,), "3 numbers (uT)")
         quality = quality_figures(path, doc, (("rms_uT", float, math.nan), ("coverage", float, math.nan),
                                               ("condition_number", float, math.nan), ("n_samples", int, 0),
                                               ("refined", bool, False), ("motor_rms_uT", float, math.nan)))

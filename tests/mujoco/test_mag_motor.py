@@ -119,3 +119,12 @@ def test_throttles_that_do_not_match_the_readings_are_named(run_up_measurements)
     cal = calibrate_measurements(m)
     with pytest.raises(ValueError, match=r"mag_throttle has shape \(10,\)"):
         cal.apply(m.mag_uT, m.mag_throttle[:10])
+
+
+def test_a_malformed_motor_term_is_refused_by_name(run_up_measurements, tmp_path):
+    doc = calibrate_measurements(run_up_measurements).to_dict()
+    doc["motor_uT_full_throttle"] = [1.0, "x"]
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(CalibrationError, match=r"bad.json: motor_uT_full_throttle"):
+        MagCalibration.load(path)
