@@ -12,6 +12,8 @@
    flown with this unit (the compass, its iron and, from the programme's motor run-up, the
    motor's interference; then the IMU too), as a flight controller's set-up has its compass
    and accelerometer calibrated before the first flight.
+   Then the shipped scenario as a user runs a calibrated unit, ``[sensors] calibration =
+   "rig"``: the three filters on the same calibrated Measurements.
 2. The accelerometer offset the DCM ended with against the injected one, and against the
    accelerometer's whole error (scale and misalignment acting on the specific force too);
    with the rig's calibrations, what the DCM adds to the calibrated offset is the drift.
@@ -156,6 +158,22 @@ def inclination_table(seeds: list[int], cache: Cache) -> None:
                   + f"    floor {floor:4.2f} [{misalignment:4.2f}]")
 
 
+def calibrated_unit_table(seeds: list[int], cache: Cache) -> None:
+    print("\nbank-45-sustained with [sensors] calibration = \"rig\" (the consumer unit calibrated on the rig before the\n"
+          "  flight, as the scenario declares it): inclination RMS (deg) in the turn, the whole run's in brackets,\n"
+          "  for the DCM with GPS aiding / without it / VQF, all on the same calibrated Measurements")
+    turn_rms = []
+    for seed in seeds:
+        scenario = _scenario("bank-45-sustained", seed)
+        truth, meas = _fly(scenario.model_copy(update={"sensors": dataclasses.replace(scenario.sensors, calibration="rig")}), cache)
+        in_turn = _in_turn(truth, meas.imu_t_s)
+        row = [_turn_and_run_rms_deg(truth, resolve(spec)[1](meas), in_turn) for spec in ("dcm", "dcm-no-gps", "vqf")]
+        turn_rms.append(row[0][0])
+        print(f"  consumer seed {seed:<4d} " + " / ".join(f"{t:5.2f} [{w:5.2f}]" for t, w in row))
+    print(f"  the DCM with GPS under 0.5 deg in the turn: {sum(r < 0.5 for r in turn_rms)} of {len(turn_rms)} seeds "
+          f"(largest {max(turn_rms):.2f})")
+
+
 def offsets_and_position(seeds: list[int], cache: Cache) -> None:
     print("\nbank-45-sustained, consumer: accelerometer offset (m/s^2) and horizontal position;\n"
           "  whole: the accelerometer's whole error at the end (offset, plus scale and misalignment acting on the\n"
@@ -216,6 +234,7 @@ def main() -> None:
     args = parser.parse_args()
     cache = Cache(args.cache_dir)
     inclination_table(args.seeds, cache)
+    calibrated_unit_table(args.seeds, cache)
     offsets_and_position(args.seeds, cache)
     outage([16, 11, 12, 13], cache)
 
