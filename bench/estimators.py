@@ -32,6 +32,7 @@ from .magcal import CalibrationError, MagCalibration
 
 EstimatorFn = Callable[[Measurements], Estimate]
 ENTRY_POINT_GROUP = "dcm_bench.estimators"
+_BOOL_SETTINGS = {f.name for f in dataclasses.fields(estimator.DcmConfig) if f.type == "bool"}
 MAG_CALIBRATION = "mag_calibration"  # the overrides naming a calibration file, not DcmConfig fields
 IMU_CALIBRATION = "imu_calibration"
 CALIBRATIONS = {MAG_CALIBRATION: MagCalibration, IMU_CALIBRATION: ImuCalibration}
@@ -67,7 +68,8 @@ def run_dcm(
     mag_uT = meas.mag_uT
     if mag_calibration is not None:
         config = mag_calibration.configure(config)
-        mag_uT = mag_calibration.without_motor(mag_uT, meas.mag_throttle)  # the driver's part: it knows the throttle
+        # the driver's part, which knows the throttle
+        mag_uT = mag_calibration.without_motor(mag_uT, mag_calibration.throttle_for(meas))
     streams = {"mag_t_s": meas.mag_t_s, "mag_uT": mag_uT} if use_mag else {}
     if use_gps:
         streams.update(
@@ -265,6 +267,12 @@ def _parse_overrides(base: str, text: str) -> dict[str, float | MagCalibration |
             keys = ", ".join(sorted(fields | set(CALIBRATIONS)))
             what = "is not KEY=VALUE" if not sep else f"names no setting ({key!r})"
             raise EstimatorError(f"estimator {base}: override {item!r} {what}; the settings are {keys}")
+        if key in _BOOL_SETTINGS:
+            flag = value.strip().lower()
+            if flag not in ("true", "false"):
+                raise EstimatorError(f"estimator {base}: override {key} = {value!r} is not true or false")
+            out[key] = flag == "true"
+            continue
         try:
             out[key] = float(value)
         except ValueError:
@@ -276,7 +284,7 @@ def _calibrated(fn: EstimatorFn, mag: MagCalibration | None, imu: ImuCalibration
     """Any estimator given calibrated readings, as a flight controller's sensor driver passes
     them on (the DCM takes its calibrations itself: the magnetometer's seeds its iron learner)."""
     def run(meas: Measurements) -> Estimate:
-        readings = meas if mag is None else dataclasses.replace(meas, mag_uT=mag.apply(meas.mag_uT, meas.mag_throttle))
+        readings = meas if mag is None else dataclasses.replace(meas, mag_uT=mag.apply(meas.mag_uT, mag.throttle_for(meas)))
         return fn(readings) if imu is None else imu.run(fn, readings)
 
     return run

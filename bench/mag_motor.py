@@ -2,8 +2,8 @@
 
 The current of a motor (or an alternator) near the compass makes a field fixed in body axes
 and proportional to the current, which the throttle sets: a reading gains ``throttle * i``
-(``sensors.magnetometer``). The rig's hard- and soft-iron fit cannot see it: the motor does
-not run there. Held still while the throttle runs up to full and back (ArduPilot's
+(``sensors.magnetometer``). The hard- and soft-iron fit cannot see it: its turns are made
+with the motor stopped. Held still while the throttle runs up to full and back (ArduPilot's
 compassmot; the gimbal programme's ``motor_run_up_s``), the readings change by that term
 alone, and a straight line of each axis against the throttle gives i. The compass driver
 then takes ``throttle * i`` off every raw reading, before the hard and soft iron.
@@ -18,7 +18,9 @@ import numpy as np
 RUNNING_THROTTLE = 0.02  # above this the motor counts as running
 MIN_THROTTLE_SPAN = 0.5  # a run-up reaches at least this far above its lowest throttle: less gives mostly noise
 MAX_RUN_UP_S = 120.0  # longer stretches of running motor are flights, not run-ups
-MARGIN_S = 1.0  # readings with the motor stopped on either side anchor each line's intercept
+# readings with the motor stopped on either side anchor each line's intercept; the gimbal
+# programme holds the rig still this long before the run-up and needs as long after it
+MARGIN_S = 1.0
 # A still unit leaves its lines only its noise (three parameters an axis among hundreds of
 # readings take almost none of it). Twice the noise RMS takes a systematic part of sqrt(3)
 # times it, 0.35 uT for the HMC5883L: the unit turned by 0.4 deg throughout the run-up.
@@ -30,10 +32,7 @@ STILL_RESIDUAL_UT = 0.05  # readings this close to their lines are still whateve
 class MotorFit:
     interference_uT: np.ndarray  # (3,), raw sensor axes: the field added at full throttle
     rms_uT: float  # of the readings about their lines
-    noise_uT: float  # the readings' own noise, from successive differences
-    n_samples: int
-    start_s: float
-    end_s: float
+    noise_uT: float  # the readings' own noise, from successive differences of those residuals
 
 
 def find_run_up(t_s: np.ndarray, throttle: np.ndarray) -> tuple[int, int] | None:
@@ -76,12 +75,15 @@ def fit_motor(t_s: np.ndarray, mag_uT: np.ndarray, throttle: np.ndarray) -> Moto
     tt, mm, th = t[i0:i1], m[i0:i1], thr[i0:i1]
     A = np.column_stack([np.ones_like(th), th, tt - tt[0]])
     coef, *_ = np.linalg.lstsq(A, mm, rcond=None)
-    rms = float(np.sqrt(np.mean(np.sum((mm - A @ coef) ** 2, axis=1)) / 3))
-    noise = float(np.sqrt(np.mean(np.sum(np.diff(mm, axis=0) ** 2, axis=1)) / 6))  # a difference has twice the variance
+    residual = mm - A @ coef
+    rms = float(np.sqrt(np.mean(np.sum(residual**2, axis=1)) / 3))
+    # white noise: a difference of successive residuals has twice its variance; a turn of the
+    # unit, slow beside the sample rate, hardly shows in them
+    noise = float(np.sqrt(np.mean(np.sum(np.diff(residual, axis=0) ** 2, axis=1)) / 6))
     if rms > max(MAX_RESIDUAL_OVER_NOISE * noise, STILL_RESIDUAL_UT):
         raise ValueError(
             f"the motor run-up at {tt[0]:.1f}..{tt[-1]:.1f} s: the readings leave the straight line in the throttle by "
             f"{rms:.3g} uT RMS, {rms / noise:.1f} times their noise of {noise:.3g} uT; hold the unit still while "
             "the motor runs up"
         )
-    return MotorFit(coef[1], rms, noise, len(th), float(tt[0]), float(tt[-1]))
+    return MotorFit(coef[1], rms, noise)

@@ -34,6 +34,7 @@ import datetime as dt
 import json
 import math
 import os
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -99,7 +100,18 @@ class MagCalibration:
         if thr.shape != m.shape[:1]:
             raise ValueError(f"mag_throttle has shape {thr.shape}, the magnetometer readings {m.shape}: "
                              "one throttle per reading")
+        if not np.all((thr >= 0.0) & (thr <= 1.0)):  # false for NaN too
+            bad = float(thr[~((thr >= 0.0) & (thr <= 1.0))][0])
+            raise ValueError(f"mag_throttle = {bad!r}: a throttle is a fraction, 0..1")
         return m - thr[:, None] * self.motor_uT
+
+    def throttle_for(self, meas) -> np.ndarray | None:
+        """The throttle a driver corrects ``meas``'s readings with (its ``mag_throttle``),
+        warning where this calibration holds a motor term and the readings carry none."""
+        if meas.mag_throttle is None and np.any(self.motor_uT):
+            warnings.warn(f"{self.source or 'the magnetometer calibration'}: the readings carry no throttle "
+                          "(mag_throttle), so the motor's interference stays in them", stacklevel=2)
+        return meas.mag_throttle
 
     def to_dict(self) -> dict:
         return {
@@ -117,7 +129,8 @@ class MagCalibration:
                 "condition_number": self.condition_number,
                 "n_samples": self.n_samples,
                 "refined": self.refined,
-                "motor_rms_uT": self.motor_rms_uT,
+                # strict JSON has no NaN: without a run-up the figure is left out
+                **({} if math.isnan(self.motor_rms_uT) else {"motor_rms_uT": self.motor_rms_uT}),
             },
             "source": self.source,
         }
@@ -141,10 +154,12 @@ class MagCalibration:
         motor = np.zeros(3)  # files from before the motor fit have no motor term
         if "motor_uT_full_throttle" in doc:
             motor = field_array(path, doc, "motor_uT_full_throttle", (3,), "3 numbers (uT)")
+        names = ("rms_uT", "coverage", "condition_number", "n_samples", "refined", "motor_rms_uT")
         quality = quality_figures(path, doc, (("rms_uT", float, math.nan), ("coverage", float, math.nan),
                                               ("condition_number", float, math.nan), ("n_samples", int, 0),
                                               ("refined", bool, False), ("motor_rms_uT", float, math.nan)))
-        return cls(h, W, float(field), *quality[:-1], str(doc.get("source", "")), motor, quality[-1])
+        return cls(hard_iron_uT=h, soft_iron=W, field_uT=float(field), source=str(doc.get("source", "")),
+                   motor_uT=motor, **dict(zip(names, quality)))
 
     def configure(self, config: DcmConfig) -> DcmConfig:
         """``config`` set to apply this calibration to every reading before anything else."""

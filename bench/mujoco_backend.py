@@ -50,6 +50,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from contracts import GRAVITY_M_S2, Truth
 
+from .mag_motor import MARGIN_S
+
 MODELS_DIR = Path(__file__).with_name("models")
 MODEL_FILES = {"calibration_rig": "calibration_rig.xml", "quadrotor": "quadrotor.xml"}
 PROGRAMMES = {"calibration_rig": ("tumble", "gimbal"), "quadrotor": ("path",)}
@@ -214,7 +216,7 @@ class _Tumble:
         return self.q0 + s * f, ds * f + s * fd, dds * f + 2 * ds * fd + s * fdd
 
 
-RUN_UP_SETTLE_S = 1.0  # held still after the last gimbal move before the motor starts (its readings anchor the fit)
+RUN_UP_SETTLE_S = MARGIN_S  # held still before the motor starts (and needed after it): readings that anchor the fit
 
 
 def _gimbal_programme(settings: MujocoSettings, q0: np.ndarray):
@@ -247,6 +249,22 @@ def _gimbal_programme(settings: MujocoSettings, q0: np.ndarray):
         run_up = (start, settings.motor_run_up_s)
         phases.append({"name": "motor-run-up", "start_s": start, "end_s": start + settings.motor_run_up_s})
     return seg, phases, run_up
+
+
+def check_run_up_fits(settings: MujocoSettings, duration_s: float) -> None:
+    """ValueError where a flight of ``duration_s`` ends in the gimbal programme's motor run-up
+    or the stopped readings after it, which the fit needs. It may end before the run-up (a
+    prefix of the programme), not in it: the calibration would quietly lack the motor."""
+    if settings.programme != "gimbal" or settings.motor_run_up_s <= 0:
+        return
+    _, _, (start_s, length_s) = _gimbal_programme(settings, np.zeros(6))
+    end_s = start_s + length_s
+    if start_s < duration_s < end_s + MARGIN_S:
+        raise ValueError(
+            f"[mujoco] motor_run_up_s = {settings.motor_run_up_s}: the run-up ends at {end_s:.1f} s and needs "
+            f"{MARGIN_S:.0f} s of stopped motor after it, beyond meta.duration_s = {duration_s}; "
+            f"make duration_s at least {end_s + MARGIN_S:.1f}"
+        )
 
 
 def _run_up_throttle(run_up: tuple[float, float] | None, t: float) -> float:
@@ -505,6 +523,10 @@ def fly_mujoco(
         raise MujocoError(f"truth_rate_hz = {truth_rate_hz}: Truth needs at least 100 Hz")
     model, data, substeps = _load(settings, truth_rate_hz)
     build = _rig if settings.model == "calibration_rig" else _quadrotor
+    try:
+        check_run_up_fits(settings, duration_s)
+    except ValueError as exc:
+        raise MujocoError(str(exc)) from None
     control, phases = build(settings, model, data, heading_deg, seed)
     n = int(round(duration_s * truth_rate_hz))
     raw, throttle = record(model, data, control, n, substeps)

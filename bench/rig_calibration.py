@@ -21,11 +21,11 @@ import numpy as np
 
 from contracts import Measurements
 
-from . import imucal, magcal
+from . import imucal, mag_motor, magcal
 from .magcal import MagCalibration, calibrate_measurements
 
 RIG_SCENARIO = "rig-gimbal.toml"
-CODE = (sys.modules[__name__], imucal, magcal)  # what calibrated Measurements depend on besides the flight
+CODE = (sys.modules[__name__], imucal, mag_motor, magcal)  # what calibrated Measurements depend on besides the flight
 
 
 @functools.lru_cache(maxsize=1)
@@ -66,13 +66,14 @@ def calibrated(meas: Measurements, mag: MagCalibration, imu: imucal.ImuCalibrati
     # an injected offset goes through the correction as a reading of it would
     biases = imu.apply(dataclasses.replace(meas, accel_m_s2=meas.injected_accel_bias_m_s2,
                                            gyro_rad_s=meas.injected_gyro_bias_rad_s))
+    throttle = mag.throttle_for(meas)
     changes = {
-        "mag_uT": mag.apply(meas.mag_uT, meas.mag_throttle),
+        "mag_uT": mag.apply(meas.mag_uT, throttle),
         "injected_accel_bias_m_s2": biases.accel_m_s2,
         "injected_gyro_bias_rad_s": biases.gyro_rad_s,
     }
     if meas.injected_mag_offset_uT is not None:
-        changes["injected_mag_offset_uT"] = mag.apply(meas.injected_mag_offset_uT, meas.mag_throttle)
+        changes["injected_mag_offset_uT"] = mag.apply(meas.injected_mag_offset_uT, throttle)
     inj = dict(meas.meta.get("injected", {}))
     if "accel_gain_matrix" in inj:
         inj.update(
@@ -87,7 +88,8 @@ def calibrated(meas: Measurements, mag: MagCalibration, imu: imucal.ImuCalibrati
         inj.update(
             mag_hard_iron_uT=mag.apply(inj["mag_hard_iron_uT"]).tolist(),
             mag_soft_iron=(W @ np.asarray(inj["mag_soft_iron"])).tolist(),
-            mag_interference_uT_full_throttle=(W @ (np.asarray(inj["mag_interference_uT_full_throttle"]) - mag.motor_uT)).tolist(),
+            mag_interference_uT_full_throttle=(
+                W @ (np.asarray(inj["mag_interference_uT_full_throttle"]) - mag.motor_uT)).tolist(),
         )
     meta = {**meas.meta, "injected": inj, "calibration": {"mag": mag.to_dict(), "imu": imu.to_dict()}}
     return dataclasses.replace(out, **changes, meta=meta)

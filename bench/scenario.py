@@ -17,7 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from sensors.settings import SensorSettings
 
-from .mujoco_backend import MujocoSettings
+from .mujoco_backend import MujocoSettings, check_run_up_fits
 from .score import PHASE_SCORES, SCORE_NAMES
 
 SUPPORTED_MODELS = ("c172x",)  # the models whose controls and trim the autopilot loops know
@@ -257,6 +257,7 @@ class Scenario(_Strict):
                                  "initial.on_ground and initial.airspeed_m_s out")
             if self.meta.duration_s is None:
                 raise ValueError("meta.duration_s is required for a flight")
+            check_run_up_fits(self.mujoco, self.meta.duration_s)
             self._check_gates(data_phases=True)
             return self
         if self.mujoco is not None:

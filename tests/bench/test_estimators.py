@@ -52,6 +52,14 @@ def test_unknown_names_and_bad_overrides_are_named():
     with pytest.raises(EstimatorError, match=r"'vqf' takes only the calibration overrides \(imu_calibration, "
                        r"mag_calibration\), not gravity_kp_per_s"):
         resolve("vqf:gravity_kp_per_s=1")
+    with pytest.raises(EstimatorError, match=r"override mag_readings_calibrated = '1' is not true or false"):
+        resolve("dcm:mag_readings_calibrated=1")
+
+
+def test_a_flag_override_is_true_or_false():
+    # resolve builds the DcmConfig, which takes nothing but a bool for a flag
+    for spec in ("dcm:mag_readings_calibrated=True,gravity_kp_per_s=0.1", "dcm:mag_readings_calibrated=false"):
+        assert resolve(spec)[0] == spec
 
 
 def _calibration_file(path, **fields):

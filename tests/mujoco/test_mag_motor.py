@@ -12,8 +12,9 @@ from mujoco_helpers import CONSUMER_IRON, ORIGIN
 
 import sensors
 from bench import mag_motor
-from bench.magcal import CalibrationError, MagCalibration, calibrate_measurements
-from bench.mujoco_backend import fly_mujoco
+from bench.magcal import CalibrationError, MagCalibration, calibrate, calibrate_measurements
+from bench.mujoco_backend import MujocoError, fly_mujoco
+from bench.scenario import ScenarioError, parse_scenario, shipped_scenarios_dir
 
 SEED = 4
 RUN_UP_S = 8.0
@@ -21,7 +22,8 @@ RUN_UP_S = 8.0
 
 @pytest.fixture(scope="module")
 def run_up_truth():
-    """The gimbal programme (52.5 s of turns), 1 s held level, the 8 s run-up, 1.5 s after."""
+    """The gimbal programme without its rest (49.5 s of turns), 1 s held level, the 8 s run-up
+    (50.5..58.5 s), 4.5 s after."""
     table = {"model": "calibration_rig", "programme": "gimbal", "rest_s": 0.0, "motor_run_up_s": RUN_UP_S}
     return fly_mujoco(table, 63.0, 0, ORIGIN, truth_rate_hz=250.0)
 
@@ -57,17 +59,23 @@ def test_the_fit_recovers_the_injected_interference(run_up_measurements):
     assert fit.rms_uT < 1.2 * fit.noise_uT
 
 
-def test_the_calibration_holds_the_motor_and_fits_the_iron_without_it(run_up_measurements, tmp_path):
+def test_the_calibration_holds_the_motor_and_takes_it_off(run_up_truth, run_up_measurements, tmp_path):
     cal = calibrate_measurements(run_up_measurements)
     inj = run_up_measurements.meta["injected"]
     np.testing.assert_allclose(cal.motor_uT, inj["mag_interference_uT_full_throttle"], atol=0.1)
-    # the hard iron to the ellipsoid fit's usual 0.1 uT, the motor's 1 uT not leaking into it
-    np.testing.assert_allclose(cal.hard_iron_uT, inj["mag_hard_iron_uT"], atol=0.1)
-    # corrected with the throttle, the run-up's readings hold still: their spread is the noise
+    np.testing.assert_allclose(cal.hard_iron_uT, inj["mag_hard_iron_uT"], atol=0.1)  # the ellipsoid fit's usual 0.1 uT
+    # the unit held still: corrected with the throttle, the readings near full throttle read
+    # what those with the motor stopped read, to the means' noise (0.2 uT over some 100 and
+    # 300 readings: 0.03 uT); without it they differ by the whole interference, 1 uT
     m = run_up_measurements
-    running = m.mag_throttle > 0.5
-    assert np.std(cal.apply(m.mag_uT[running], m.mag_throttle[running]), axis=0).max() < 0.3
-    assert np.ptp(cal.apply(m.mag_uT[running]), axis=0).max() > 0.5  # without it the motor shows
+    (phase,) = [p for p in run_up_truth.meta["phases"] if p["name"] == "motor-run-up"]
+    full = m.mag_throttle > 0.9
+    stopped = (m.mag_throttle == 0.0) & (m.mag_t_s > phase["start_s"] - 0.9)  # held level, before and after
+    corrected = cal.apply(m.mag_uT, m.mag_throttle)
+    assert np.count_nonzero(full) > 50 and np.count_nonzero(stopped) > 200
+    assert np.linalg.norm(corrected[full].mean(axis=0) - corrected[stopped].mean(axis=0)) < 0.1
+    raw = cal.apply(m.mag_uT)
+    assert np.linalg.norm(raw[full].mean(axis=0) - raw[stopped].mean(axis=0)) > 0.8
     loaded = MagCalibration.load(cal.save(tmp_path / "mag.json"))
     np.testing.assert_array_equal(loaded.motor_uT, cal.motor_uT)
     assert loaded.motor_rms_uT == cal.motor_rms_uT
@@ -128,3 +136,36 @@ def test_a_malformed_motor_term_is_refused_by_name(run_up_measurements, tmp_path
     path.write_text(json.dumps(doc))
     with pytest.raises(CalibrationError, match=r"bad.json: motor_uT_full_throttle"):
         MagCalibration.load(path)
+
+
+def test_an_iron_only_file_is_strict_json(tmp_path):
+    # without a run-up the motor's residual figure is unknown; strict JSON has no NaN for it
+    t = np.arange(0.0, 10.0, 0.01)
+    u = np.stack([np.cos(7 * t) * np.cos(3 * t), np.sin(7 * t) * np.cos(3 * t), np.sin(3 * t)], axis=1)
+    cal = calibrate(48.0 * u + [5.0, -3.0, 2.0], 48.0)
+    text = cal.save(tmp_path / "mag.json").read_text()
+    json.loads(text, parse_constant=lambda name: pytest.fail(f"{name} in the file"))
+    assert np.isnan(MagCalibration.load(tmp_path / "mag.json").motor_rms_uT)
+
+
+def test_the_driver_refuses_a_throttle_out_of_range_and_warns_without_one(run_up_measurements):
+    m = run_up_measurements
+    cal = calibrate_measurements(m)
+    with pytest.raises(ValueError, match=r"mag_throttle = 55\.0: a throttle is a fraction, 0\.\.1"):
+        cal.apply(m.mag_uT, np.full(len(m.mag_uT), 55.0))  # a throttle logged in percent
+    with pytest.raises(ValueError, match=r"mag_throttle = nan"):
+        cal.apply(m.mag_uT, np.full(len(m.mag_uT), np.nan))
+    with pytest.warns(UserWarning, match=r"carry no throttle \(mag_throttle\), so the motor's interference stays"):
+        assert cal.throttle_for(dataclasses.replace(m, mag_throttle=None)) is None
+
+
+def test_a_programme_too_short_for_its_run_up_is_refused():
+    table = {"model": "calibration_rig", "programme": "gimbal", "rest_s": 0.0, "motor_run_up_s": RUN_UP_S}
+    too_short = r"motor_run_up_s = 8\.0: the run-up ends at 58\.5 s .* make duration_s at least 59\.5"
+    with pytest.raises(MujocoError, match=too_short):
+        fly_mujoco(table, 59.0, 0, ORIGIN, truth_rate_hz=250.0)
+    # the scenario names its file; the shipped one, 63 s, holds it
+    text = (shipped_scenarios_dir() / "rig-gimbal.toml").read_text()
+    with pytest.raises(ScenarioError, match=r"short\.toml.*motor_run_up_s = 8\.0: the run-up ends at 61\.5 s"):
+        parse_scenario(text.replace("duration_s = 63", "duration_s = 58"), "short.toml")
+    parse_scenario(text.replace("duration_s = 63", "duration_s = 20"), "prefix.toml")  # ends before the run-up
