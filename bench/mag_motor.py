@@ -12,6 +12,7 @@ then takes ``throttle * i`` off every raw reading, before the hard and soft iron
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -33,6 +34,15 @@ class MotorFit:
     interference_uT: np.ndarray  # (3,), raw sensor axes: the field added at full throttle
     rms_uT: float  # of the readings about their lines
     noise_uT: float  # the readings' own noise, from successive differences of those residuals
+
+
+def check_throttle(throttle: np.ndarray) -> None:
+    """ValueError naming the worst of ``throttle`` (NaN first) unless every one is within
+    0..1: a throttle logged in percent would scale the interference by 100."""
+    bad = throttle[~((throttle >= 0.0) & (throttle <= 1.0))]  # NaN fails both
+    if len(bad):
+        worst = math.nan if np.isnan(bad).any() else float(bad[np.argmax(np.abs(bad - 0.5))])
+        raise ValueError(f"mag_throttle = {worst!r}: a throttle is a fraction, 0..1")
 
 
 def find_run_up(t_s: np.ndarray, throttle: np.ndarray) -> tuple[int, int] | None:
@@ -62,12 +72,13 @@ def fit_motor(t_s: np.ndarray, mag_uT: np.ndarray, throttle: np.ndarray) -> Moto
     when they hold none. Each axis is fitted as c + i throttle + d t (d takes a slow drift of
     the field, the sensor's temperature). ValueError when the readings leave their lines by
     more than MAX_RESIDUAL_OVER_NOISE times their noise (the unit did not hold still), or
-    the throttles do not match the readings."""
+    the throttles do not match the readings or lie outside 0..1."""
     t, m, thr = (np.asarray(a, dtype=np.float64) for a in (t_s, mag_uT, throttle))
     if not (len(t) == len(m) == len(thr)):
         raise ValueError(f"mag_throttle has {len(thr)} values for {len(m)} magnetometer readings at {len(t)} times")
     ok = np.isfinite(t) & np.isfinite(thr) & np.all(np.isfinite(m), axis=1)
     t, m, thr = t[ok], m[ok], thr[ok]
+    check_throttle(thr)
     found = find_run_up(t, thr)
     if found is None:
         return None

@@ -43,7 +43,7 @@ from scipy.optimize import least_squares
 
 from contracts import read_json_document, write_atomically
 
-from .mag_motor import fit_motor
+from .mag_motor import check_throttle, fit_motor
 
 if TYPE_CHECKING:
     from estimator import DcmConfig
@@ -100,9 +100,7 @@ class MagCalibration:
         if thr.shape != m.shape[:1]:
             raise ValueError(f"mag_throttle has shape {thr.shape}, the magnetometer readings {m.shape}: "
                              "one throttle per reading")
-        if not np.all((thr >= 0.0) & (thr <= 1.0)):  # false for NaN too
-            bad = float(thr[~((thr >= 0.0) & (thr <= 1.0))][0])
-            raise ValueError(f"mag_throttle = {bad!r}: a throttle is a fraction, 0..1")
+        check_throttle(thr)
         return m - thr[:, None] * self.motor_uT
 
     def throttle_for(self, meas) -> np.ndarray | None:

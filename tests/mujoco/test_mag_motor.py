@@ -124,6 +124,8 @@ def test_throttles_that_do_not_match_the_readings_are_named(run_up_measurements)
     m = run_up_measurements
     with pytest.raises(CalibrationError, match=r"mag_throttle has 10 values for \d+ magnetometer readings"):
         calibrate_measurements(dataclasses.replace(m, mag_throttle=m.mag_throttle[:10]))
+    with pytest.raises(CalibrationError, match=r"mag_throttle = 99\.99\d*: a throttle is a fraction, 0\.\.1"):
+        calibrate_measurements(dataclasses.replace(m, mag_throttle=100.0 * m.mag_throttle))  # logged in percent
     cal = calibrate_measurements(m)
     with pytest.raises(ValueError, match=r"mag_throttle has shape \(10,\)"):
         cal.apply(m.mag_uT, m.mag_throttle[:10])
