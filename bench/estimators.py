@@ -26,13 +26,13 @@ import numpy as np
 
 import estimator
 from contracts import GRAVITY_M_S2, Estimate, Measurements, dcm_from_quaternion_wxyz
+from estimator.config import FLAG_FIELDS
 
 from .imucal import ImuCalibration
 from .magcal import CalibrationError, MagCalibration
 
 EstimatorFn = Callable[[Measurements], Estimate]
 ENTRY_POINT_GROUP = "dcm_bench.estimators"
-_BOOL_SETTINGS = {f.name for f in dataclasses.fields(estimator.DcmConfig) if f.type == "bool"}
 MAG_CALIBRATION = "mag_calibration"  # the overrides naming a calibration file, not DcmConfig fields
 IMU_CALIBRATION = "imu_calibration"
 CALIBRATIONS = {MAG_CALIBRATION: MagCalibration, IMU_CALIBRATION: ImuCalibration}
@@ -267,7 +267,7 @@ def _parse_overrides(base: str, text: str) -> dict[str, float | MagCalibration |
             keys = ", ".join(sorted(fields | set(CALIBRATIONS)))
             what = "is not KEY=VALUE" if not sep else f"names no setting ({key!r})"
             raise EstimatorError(f"estimator {base}: override {item!r} {what}; the settings are {keys}")
-        if key in _BOOL_SETTINGS:
+        if key in FLAG_FIELDS:
             flag = value.strip().lower()
             if flag not in ("true", "false"):
                 raise EstimatorError(f"estimator {base}: override {key} = {value!r} is not true or false")

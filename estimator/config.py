@@ -156,11 +156,11 @@ class DcmConfig:
             object.__setattr__(self, name, _finite_tuple(name, getattr(self, name), count))
         if not np.linalg.det(np.reshape(self.mag_soft_iron_matrix, (3, 3))) > 1e-3:
             raise ValueError(f"DcmConfig.mag_soft_iron_matrix must have a positive determinant, got {self.mag_soft_iron_matrix!r}")
-        for name in _BOOL_FIELDS:
+        for name in FLAG_FIELDS:
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"DcmConfig.{name} must be True or False, got {getattr(self, name)!r}")
         for f in dataclasses.fields(self):
-            if f.name in _ARRAY_FIELDS or f.name in _BOOL_FIELDS:
+            if f.name in _ARRAY_FIELDS or f.name in FLAG_FIELDS:
                 continue
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(value):
@@ -279,7 +279,7 @@ class DcmConfig:
 
 
 _ARRAY_FIELDS = {"mag_hard_iron_uT": 3, "mag_soft_iron_matrix": 9}
-_BOOL_FIELDS = ("mag_readings_calibrated",)
+FLAG_FIELDS = ("mag_readings_calibrated",)  # true or false, no unit
 
 
 def _finite_tuple(name: str, value, count: int) -> tuple[float, ...]:

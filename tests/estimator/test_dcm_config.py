@@ -10,6 +10,7 @@ import pytest
 
 import estimator
 from estimator import _dcm32, _dcm64
+from estimator.config import FLAG_FIELDS
 
 
 def test_defaults_mirror_the_c_library():
@@ -25,7 +26,7 @@ def test_every_field_carries_its_unit():
     # "_matrix" a dimensionless matrix (the soft-iron correction)
     units = ("_per_s", "_per_s2", "_m_s2", "_rad", "_rad_s", "_s", "_uT", "_ratio", "_m", "_m_s", "_pa", "_matrix")
     for f in dataclasses.fields(estimator.DcmConfig):
-        assert f.name.endswith(units) or f.type == "bool", f.name  # a flag has no unit
+        assert f.name.endswith(units) or f.name in FLAG_FIELDS, f.name  # a flag has no unit
 
 
 @pytest.mark.parametrize(
