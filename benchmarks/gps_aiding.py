@@ -72,6 +72,13 @@ def _rig_calibrations(name: str, seed: int, cache: Cache, profile: str | None = 
     return calibrations_for(_scenario(name, seed, profile), cache)
 
 
+def _accelerometer_part(imu: imucal.ImuCalibration) -> imucal.ImuCalibration:
+    """The rig's IMU calibration without the gyro's gains and temperature coefficients: what
+    a hobby flight controller's set-up calibrates (the accelerometer; the gyro's offset only,
+    at boot)."""
+    return dataclasses.replace(imu, gyro_matrix=np.eye(3), gyro_temp_coeff_rad_s_k=np.zeros(3))
+
+
 def _rms_deg(x: np.ndarray) -> float:
     return float(np.degrees(np.sqrt(np.mean(x**2))))
 
@@ -135,7 +142,7 @@ def inclination_table(seeds: list[int], cache: Cache) -> None:
           "  and misalignment too) calibrated, perfectly (the injected values);\n"
           "  rig: the same with what bench calibrate fits on the rig's gimbal programme for this unit: the compass\n"
           "  (iron, and motor interference from the run-up) / it and the IMU (accelerometer offset, both gain\n"
-          "  matrices and temperature coefficients);\n"
+          "  matrices and temperature coefficients) / it and the accelerometer's part only (a hobby set-up's);\n"
           "  floor: the tilt the accelerometer's injected errors put on the turn's specific force (misalignment alone)")
     for profile in (None, "tactical"):
         for seed in seeds:
@@ -148,7 +155,7 @@ def inclination_table(seeds: list[int], cache: Cache) -> None:
                           for m in (meas, accel, _gyro_calibrated(accel))]
             rig_mag, rig_imu = _rig_calibrations("bank-45-sustained", seed, cache, profile)
             rig = [_turn_and_run_rms_deg(truth, run_dcm(meas, mag_calibration=rig_mag, **kw), in_turn)[0]
-                   for kw in ({}, {"imu_calibration": rig_imu})]
+                   for kw in ({}, {"imu_calibration": rig_imu}, {"imu_calibration": _accelerometer_part(rig_imu)})]
             g_turn = float(np.median(np.linalg.norm(truth.at("specific_force_body_m_s2", meas.imu_t_s[in_turn]), axis=1)))
             floor, misalignment = _accelerometer_floor_deg(meas, g_turn)
             label = f"{profile or 'consumer'} seed {seed}"
