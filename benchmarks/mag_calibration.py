@@ -60,7 +60,9 @@ def _online(meas, rest_s: float, cal: MagCalibration, tumble: Path, cache_dir: P
     base = estimator.DcmConfig(mag_declination_rad=meas.meta["mag_declination_rad"])
     runs = {
         "default settings (the target)": base,
-        "batch soft iron loaded": base.with_mag_calibration(np.zeros(3), cal.soft_iron),
+        # the learner asked to run over a calibration (by default it is off there)
+        "batch soft iron loaded": dataclasses.replace(base.with_mag_calibration(np.zeros(3), cal.soft_iron),
+                                                      mag_iron_memory_calibrated_s=base.mag_iron_memory_s),
     }
     print("\nonline hard-iron cancellation on the tumble, |learnt - injected| / field after s of tumbling:")
     print(f"  {'':42}" + "".join(f"{t:>8.0f} s" for t in TUMBLING_S))

@@ -126,6 +126,10 @@ class DcmConfig:
     # fades over mag_iron_memory_s (0 turns the learner off).
     mag_iron_memory_s: float = 120.0
     mag_iron_min_turn_rad: float = 0.52
+    # The learner's memory where the compass is calibrated (a calibration below, or
+    # mag_readings_calibrated); 0 turns it off there: a calibration leaves less than the
+    # learner's own error.
+    mag_iron_memory_calibrated_s: float = 0.0
     # Complementary filter of velocity and position (gains per second of fix interval).
     gps_vel_gain_per_s: float = 1.0
     gps_pos_gain_per_s: float = 0.5
@@ -195,6 +199,7 @@ class DcmConfig:
             "accel_offset_limit_m_s2",
             "gravity_filter_time_s",
             "mag_iron_memory_s",
+            "mag_iron_memory_calibrated_s",
             "gps_course_speed_m_s",
             "gps_course_time_s",
             "mag_field_uT",

@@ -67,6 +67,7 @@ dcm_settings dcm_settings_default(void)
     s.gps_course_time_s = DCM_REAL(10);
     s.gps_heading_ratio = DCM_REAL(1);
     s.mag_iron_memory_s = DCM_REAL(120);
+    s.mag_iron_memory_calibrated_s = DCM_REAL(0);
     s.mag_iron_min_turn_rad = DCM_REAL(0.52);
     s.gps_mag_vector_ratio = DCM_REAL(0.5);
     s.gps_vel_gain_per_s = DCM_REAL(1);
@@ -111,6 +112,7 @@ bool dcm_settings_valid(const dcm_settings *s)
         s->gps_reset_time_s,       s->baro_gain_per_s,           s->baro_offset_time_s,
         s->accel_offset_ki_per_s,  s->accel_offset_limit_m_s2,   s->gps_heading_ratio,
         s->gps_mag_vector_ratio,   s->mag_iron_memory_s,         s->gravity_filter_time_s,
+        s->mag_iron_memory_calibrated_s,
         s->mag_iron_min_turn_rad,  s->gps_course_speed_m_s,      s->gps_course_time_s,
         s->mag_field_uT,           s->mag_inclination_rad,       s->mag_model_tolerance_ratio,
         s->gps_pos_reject_m,       s->gps_vel_reject_m_s,        s->baro_reject_pa,
@@ -147,7 +149,8 @@ bool dcm_settings_valid(const dcm_settings *s)
            s->gps_gate_growth_m_s2 >= 0 && s->gps_reset_time_s >= 0 && s->baro_gain_per_s >= 0 &&
            s->baro_offset_time_s > 0 && s->accel_offset_ki_per_s >= 0 && s->accel_offset_limit_m_s2 >= 0 &&
            s->gps_heading_ratio >= 0 && s->gps_heading_ratio <= 1 && s->gps_mag_vector_ratio >= 0 &&
-           s->gps_mag_vector_ratio <= 1 && s->mag_iron_memory_s >= 0 && s->mag_iron_min_turn_rad > 0 &&
+           s->gps_mag_vector_ratio <= 1 && s->mag_iron_memory_s >= 0 && s->mag_iron_memory_calibrated_s >= 0 &&
+           s->mag_iron_min_turn_rad > 0 &&
            s->mag_iron_min_turn_rad < DCM_REAL(3.14159265358979) &&
            s->gravity_filter_time_s >= 0 && s->mag_field_uT >= 0 &&
            dcm_fabs(s->mag_inclination_rad) <= DCM_REAL(1.5707963267948966) && s->mag_model_tolerance_ratio > 0 &&
@@ -204,14 +207,15 @@ bool dcm_init(dcm_state *state, const dcm_settings *settings)
     state->spin_integral_limit2 = s->spin_integral_limit_rad_s * s->spin_integral_limit_rad_s;
     state->rejection_spin_limit2 = s->rejection_spin_limit_rad_s * s->rejection_spin_limit_rad_s;
     state->turn_trust_rate2 = s->turn_trust_rate_rad_s * s->turn_trust_rate_rad_s;
-    state->compass_calibrated = s->mag_readings_calibrated || s->mag_iron_memory_s <= DCM_REAL(0);
+    bool calibration = s->mag_readings_calibrated;
     for (int i = 0; i < 3; i++) {
-        state->compass_calibrated = state->compass_calibrated || s->mag_hard_iron_uT[i] != DCM_REAL(0);
+        calibration = calibration || s->mag_hard_iron_uT[i] != DCM_REAL(0);
         for (int j = 0; j < 3; j++) {
-            state->compass_calibrated = state->compass_calibrated ||
-                                        s->mag_soft_iron_matrix[i][j] != (i == j ? DCM_REAL(1) : DCM_REAL(0));
+            calibration = calibration || s->mag_soft_iron_matrix[i][j] != (i == j ? DCM_REAL(1) : DCM_REAL(0));
         }
     }
+    state->iron_memory_s = calibration ? s->mag_iron_memory_calibrated_s : s->mag_iron_memory_s;
+    state->compass_calibrated = calibration || state->iron_memory_s <= DCM_REAL(0);
     state->cos_recovery_angle = dcm_cos(s->recovery_angle_rad);
     state->cos_integral_limit = s->integral_error_limit_rad >= DCM_REAL(3.14159265358979)
                                     ? DCM_REAL(-2)
@@ -1472,7 +1476,7 @@ void dcm_update_mag(dcm_state *state, double t_s, const dcm_real mag_raw_uT[3])
     for (int i = 0; i < 3; i++) {
         calibrated[i] = dcm_dot3(s->mag_soft_iron_matrix[i], centred);
     }
-    dcm_iron_observe(&state->mag_iron, t_s, calibrated, state->last_accel_m_s2, s->gravity_m_s2, s->mag_iron_memory_s,
+    dcm_iron_observe(&state->mag_iron, t_s, calibrated, state->last_accel_m_s2, s->gravity_m_s2, state->iron_memory_s,
                      s->mag_iron_min_turn_rad);
     dcm_iron_correct(&state->mag_iron, calibrated, mag_uT);
     if (dcm_dot3(mag_uT, mag_uT) <= TINY) {

@@ -197,6 +197,13 @@ typedef struct {
      * again; 0 turns the learner off. */
     dcm_real mag_iron_memory_s;          /* 120 */
     dcm_real mag_iron_min_turn_rad;      /* 0.52 (30 deg) */
+    /* The learner's memory where the compass is calibrated (a calibration below, or
+     * mag_readings_calibrated); 0 turns it off there. What a calibration leaves is tenths of
+     * a uT, less than the learner's own error: its pairs take their rotation from the gyro,
+     * whose 3 % scale error turns a 30 deg pair by a degree. On the shipped flights with
+     * the unit calibrated on the rig it only cost accuracy (bank-45-sustained 0.37 -> 0.27
+     * deg total RMS without it, turns-heading-changes 0.51 -> 0.33, none worse). */
+    dcm_real mag_iron_memory_calibrated_s; /* 0 */
     /* Magnetometer calibration from an all-orientation recording (bench calibrate): each
      * reading m becomes mag_soft_iron_matrix (m - mag_hard_iron_uT) before anything else sees it;
      * the online learner above then learns only what remains (a changed payload, drift). */
@@ -366,6 +373,7 @@ typedef struct {
     dcm_real cos_integral_limit;
     dcm_real cos_recovery_angle;
     bool compass_calibrated;          /* the settings carry a calibration, or the learner is off */
+    dcm_real iron_memory_s;           /* the learner's: mag_iron_memory_s, or _calibrated_s with a calibration */
     dcm_real mag_disturbed_s;
     dcm_real gravity_error_sin2, gravity_error_cos; /* of the last errors, for the diagnostics */
     dcm_real heading_error_sin, heading_error_cos;

@@ -66,9 +66,19 @@ def test_online_cancellation_within_2_percent_of_the_field_after_tumbling(tumble
 
 def test_online_learner_keeps_a_batch_calibration(tumble_measurements):
     """With the batch calibration loaded the readings are a rotated field but for noise, so
-    the learner has nothing to correct and must not wander off."""
-    base = estimator.DcmConfig(mag_declination_rad=tumble_measurements.meta["mag_declination_rad"])
+    the learner, asked to run over it (by default it is off there), has nothing to correct
+    and must not wander off."""
+    base = estimator.DcmConfig(mag_declination_rad=tumble_measurements.meta["mag_declination_rad"],
+                               mag_iron_memory_calibrated_s=120.0)
     config = calibrate_measurements(tumble_measurements).configure(base)
     # measured 0.52 % (0.26 uT: the gyro's scale and offset errors over the pairs' turns);
     # the batch fit's own target is 1 %
     assert _online_error_ratio(tumble_measurements, config) < 0.01
+
+
+def test_a_calibration_turns_the_learner_off_by_default(tumble_measurements):
+    cal = calibrate_measurements(tumble_measurements)
+    config = cal.configure(estimator.DcmConfig(mag_declination_rad=tumble_measurements.meta["mag_declination_rad"]))
+    _, h_uT = online_hard_iron_uT(tumble_measurements, config)
+    # nothing learnt on top: the hard iron in use is the calibration's throughout
+    np.testing.assert_allclose(h_uT, np.broadcast_to(cal.hard_iron_uT, h_uT.shape), rtol=0, atol=1e-9)
