@@ -39,7 +39,7 @@ def test_gps_holds_the_tilt_through_the_turn(flight):
     # the motor's interference measured in the rig's run-up and taken off by the driver
     assert np.linalg.norm(meas.meta["injected"]["mag_interference_uT_full_throttle"]) < 0.1
     rms = {spec: _turn_inclination_rms_deg(truth, resolve(spec)[1](meas)) for spec in ("dcm", "vqf")}
-    # the target, 0.5 deg (measured 0.35); gravity alone follows the turn's 1.41 g along body
+    # the target, 0.5 deg (measured 0.23); gravity alone follows the turn's 1.41 g along body
     # z towards its 45 deg bank (VQF: 45 deg)
     assert rms["dcm"] < 0.5
     assert rms["vqf"] > 20.0
