@@ -372,7 +372,7 @@ typedef struct {
     dcm_real rest_s;                  /* how long the rest test has held */
     dcm_real cos_integral_limit;
     dcm_real cos_recovery_angle;
-    bool compass_calibrated;          /* the settings carry a calibration, or the learner is off */
+    bool compass_calibrated;          /* a calibration in the settings or applied to the readings, or the learner off */
     dcm_real iron_memory_s;           /* the learner's: mag_iron_memory_s, or _calibrated_s with a calibration */
     dcm_real mag_disturbed_s;
     dcm_real gravity_error_sin2, gravity_error_cos; /* of the last errors, for the diagnostics */

@@ -158,6 +158,16 @@ static int array_from_object(PyObject *value, const char *name, dcm_real *dst, P
     return 0;
 }
 
+/* The index of the setting called name in table, n where there is none. */
+static size_t field_index(const field *table, size_t n, const char *name)
+{
+    size_t i = 0;
+    while (i < n && strcmp(name, table[i].name) != 0) {
+        i++;
+    }
+    return i;
+}
+
 /* Defaults overridden by the entries of obj (a dict, or None for the defaults alone). */
 static int settings_from_object(PyObject *obj, dcm_settings *out)
 {
@@ -173,21 +183,22 @@ static int settings_from_object(PyObject *obj, dcm_settings *out)
     Py_ssize_t pos = 0;
     while (PyDict_Next(obj, &pos, &key, &value)) {
         const char *name = PyUnicode_Check(key) ? PyUnicode_AsUTF8(key) : NULL;
+        if (!name) {
+            PyErr_Format(PyExc_ValueError, "unknown setting %R", key);
+            return -1;
+        }
         size_t a = 0;
-        while (name && a < N_ARRAY_SETTINGS && strcmp(name, ARRAY_SETTINGS[a].name) != 0) {
+        while (a < N_ARRAY_SETTINGS && strcmp(name, ARRAY_SETTINGS[a].name) != 0) {
             a++;
         }
-        if (name && a < N_ARRAY_SETTINGS) {
+        if (a < N_ARRAY_SETTINGS) {
             if (array_from_object(value, name, array_setting_ref(out, a), ARRAY_SETTINGS[a].count) < 0) {
                 return -1;
             }
             continue;
         }
-        size_t b = 0;
-        while (name && b < N_BOOL_SETTINGS && strcmp(name, BOOL_SETTINGS[b].name) != 0) {
-            b++;
-        }
-        if (name && b < N_BOOL_SETTINGS) {
+        size_t b = field_index(BOOL_SETTINGS, N_BOOL_SETTINGS, name);
+        if (b < N_BOOL_SETTINGS) {
             if (!PyBool_Check(value)) {
                 PyErr_Format(PyExc_ValueError, "setting %s must be True or False, got %R", name, value);
                 return -1;
@@ -195,11 +206,8 @@ static int settings_from_object(PyObject *obj, dcm_settings *out)
             *bool_setting_ref(out, b) = value == Py_True;
             continue;
         }
-        size_t i = 0;
-        while (name && i < N_SETTINGS && strcmp(name, SETTINGS_FIELDS[i].name) != 0) {
-            i++;
-        }
-        if (!name || i == N_SETTINGS) {
+        size_t i = field_index(SETTINGS_FIELDS, N_SETTINGS, name);
+        if (i == N_SETTINGS) {
             PyErr_Format(PyExc_ValueError, "unknown setting %R", key);
             return -1;
         }
