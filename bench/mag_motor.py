@@ -45,6 +45,17 @@ def check_throttle(throttle: np.ndarray) -> None:
         raise ValueError(f"mag_throttle = {worst!r}: a throttle is a fraction, 0..1")
 
 
+def without_interference(mag_uT: np.ndarray, throttle: np.ndarray, interference_uT: np.ndarray) -> np.ndarray:
+    """Raw readings (N, 3) with ``throttle`` (N,) x the interference at full throttle taken
+    off; ValueError naming mag_throttle where it is not one value 0..1 per reading."""
+    m, thr = np.asarray(mag_uT, dtype=np.float64), np.asarray(throttle, dtype=np.float64)
+    if thr.shape != m.shape[:1]:
+        raise ValueError(f"mag_throttle has shape {thr.shape}, the magnetometer readings {m.shape}: "
+                         "one throttle per reading")
+    check_throttle(thr)
+    return m - thr[:, None] * interference_uT
+
+
 def find_run_up(t_s: np.ndarray, throttle: np.ndarray) -> tuple[int, int] | None:
     """The index range [i0, i1) of the run-up, with MARGIN_S of stopped motor on either side:
     the stretch of running motor that starts and ends stopped within the readings, lasts at

@@ -43,7 +43,7 @@ from scipy.optimize import least_squares
 
 from contracts import read_json_document, write_atomically
 
-from .mag_motor import check_throttle, fit_motor
+from .mag_motor import fit_motor, without_interference
 
 if TYPE_CHECKING:
     from estimator import DcmConfig
@@ -96,12 +96,7 @@ class MagCalibration:
         m = np.asarray(mag_uT, dtype=np.float64)
         if throttle is None or not np.any(self.motor_uT):
             return m
-        thr = np.asarray(throttle, dtype=np.float64)
-        if thr.shape != m.shape[:1]:
-            raise ValueError(f"mag_throttle has shape {thr.shape}, the magnetometer readings {m.shape}: "
-                             "one throttle per reading")
-        check_throttle(thr)
-        return m - thr[:, None] * self.motor_uT
+        return without_interference(m, throttle, self.motor_uT)
 
     def throttle_for(self, meas) -> np.ndarray | None:
         """The throttle a driver corrects ``meas``'s readings with (its ``mag_throttle``),
@@ -152,12 +147,11 @@ class MagCalibration:
         motor = np.zeros(3)  # files from before the motor fit have no motor term
         if "motor_uT_full_throttle" in doc:
             motor = field_array(path, doc, "motor_uT_full_throttle", (3,), "3 numbers (uT)")
-        names = ("rms_uT", "coverage", "condition_number", "n_samples", "refined", "motor_rms_uT")
-        quality = quality_figures(path, doc, (("rms_uT", float, math.nan), ("coverage", float, math.nan),
-                                              ("condition_number", float, math.nan), ("n_samples", int, 0),
-                                              ("refined", bool, False), ("motor_rms_uT", float, math.nan)))
+        figures = (("rms_uT", float, math.nan), ("coverage", float, math.nan), ("condition_number", float, math.nan),
+                   ("n_samples", int, 0), ("refined", bool, False), ("motor_rms_uT", float, math.nan))
+        quality = quality_figures(path, doc, figures)
         return cls(hard_iron_uT=h, soft_iron=W, field_uT=float(field), source=str(doc.get("source", "")),
-                   motor_uT=motor, **dict(zip(names, quality)))
+                   motor_uT=motor, **{name: value for (name, _, _), value in zip(figures, quality)})
 
     def configure(self, config: DcmConfig) -> DcmConfig:
         """``config`` set to apply this calibration to every reading before anything else."""
@@ -413,7 +407,7 @@ def calibrate_measurements(meas, field_uT: float | None = None, **kwargs) -> Mag
         raise CalibrationError(str(exc)) from None
     if motor is None:
         return calibrate(meas.mag_uT, B, **kwargs)
-    iron = calibrate(meas.mag_uT - meas.mag_throttle[:, None] * motor.interference_uT, B, **kwargs)
+    iron = calibrate(without_interference(meas.mag_uT, meas.mag_throttle, motor.interference_uT), B, **kwargs)
     return dataclasses.replace(iron, motor_uT=motor.interference_uT, motor_rms_uT=motor.rms_uT)
 
 
