@@ -7,11 +7,11 @@
    injected errors calibrated away (the compass's iron and motor interference, then the
    accelerometer's offset, scale and misalignment, then the gyro's scale and misalignment),
    and the accelerometer floor: the tilt the accelerometer's errors alone put on the turn's
-   specific force. Then the
-   unit as a user would calibrate it: ``bench calibrate`` on the rig's gimbal programme
-   flown with this unit (the compass, its iron and, from the programme's motor run-up, the
-   motor's interference; then the IMU too), as a flight controller's set-up has its compass
-   and accelerometer calibrated before the first flight.
+   specific force. Then the unit as a user would calibrate it: ``bench calibrate`` on the
+   rig's gimbal programme flown with this unit (the compass, its iron and, from the
+   programme's motor run-up, the motor's interference; then the IMU too, and the
+   accelerometer's part of it alone), as a flight controller's set-up has its compass and
+   accelerometer calibrated before the first flight.
    Then the shipped scenario as a user runs a calibrated unit, ``[sensors] calibration =
    "rig"``: the three filters on the same calibrated Measurements.
 2. The accelerometer offset the DCM ended with against the injected one, and against the
@@ -48,10 +48,12 @@ from contracts import Estimate, Measurements, Truth
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 
 
-def _scenario(name: str, seed: int, profile: str | None = None):
+def _scenario(name: str, seed: int, profile: str | None = None, calibration: str | None = None):
+    """The shipped scenario with this seed, and the sensors' profile or calibration where given."""
     scenario = with_seed(load_scenario(SCENARIOS / f"{name}.toml")[0], seed)
-    if profile is not None:
-        scenario = scenario.model_copy(update={"sensors": dataclasses.replace(scenario.sensors, profile=profile)})
+    sensors = {k: v for k, v in (("profile", profile), ("calibration", calibration)) if v is not None}
+    if sensors:
+        scenario = scenario.model_copy(update={"sensors": dataclasses.replace(scenario.sensors, **sensors)})
     return scenario
 
 
@@ -89,7 +91,8 @@ def _injected_calibration(meas: Measurements) -> MagCalibration:
     inj = meas.meta["injected"]
     field = float(np.linalg.norm(meas.meta["earth_field_ned_uT"]))
     return MagCalibration(np.asarray(inj["mag_hard_iron_uT"]), np.linalg.inv(np.asarray(inj["mag_soft_iron"])), field,
-                          0.0, 1.0, 1.0, 0, False, "injected", np.asarray(inj["mag_interference_uT_full_throttle"]), 0.0)
+                          0.0, 1.0, 1.0, 0, False, "injected",
+                          motor_uT=np.asarray(inj["mag_interference_uT_full_throttle"]), motor_rms_uT=0.0)
 
 
 def _accel_calibrated(meas: Measurements) -> Measurements:
@@ -171,8 +174,7 @@ def calibrated_unit_table(seeds: list[int], cache: Cache) -> None:
           "  for the DCM with GPS aiding / without it / VQF, all on the same calibrated Measurements")
     turn_rms = []
     for seed in seeds:
-        scenario = _scenario("bank-45-sustained", seed)
-        truth, meas = _fly(scenario.model_copy(update={"sensors": dataclasses.replace(scenario.sensors, calibration="rig")}), cache)
+        truth, meas = _fly(_scenario("bank-45-sustained", seed, calibration="rig"), cache)
         in_turn = _in_turn(truth, meas.imu_t_s)
         row = [_turn_and_run_rms_deg(truth, resolve(spec)[1](meas), in_turn) for spec in ("dcm", "dcm-no-gps", "vqf")]
         turn_rms.append(row[0][0])
