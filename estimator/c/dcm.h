@@ -190,7 +190,7 @@ typedef struct {
      * field (this weight) instead of by tilt-compensated heading alone: in a bank a tilt
      * error leaks into that heading times the dip's tangent, with a sign that turns with
      * the turn. 0: heading only, as without GPS. */
-    dcm_real gps_mag_vector_ratio;       /* 0.5 (1 for a calibrated magnetometer) */
+    dcm_real gps_mag_vector_ratio;       /* 0.5 (1 suits an exact magnetometer, not a real calibration) */
     /* Online iron learner (dcm_iron.c): hard iron and a symmetric soft iron, from pairs of
      * readings at least mag_iron_min_turn_rad apart (by the gyro) and the rotation between
      * them. A pair's weight fades over mag_iron_memory_s, so a changed payload is learnt

@@ -67,7 +67,8 @@ def test_gps_tilt_holds_inclination_in_sustained_45_deg_turn():
     gps_t, gps_p, gps_v = _gps(t, pos, vel)
     plain = estimator.replay(t, gyro, f, mag_t_s=t, mag_uT=mag, config=_config())
     # The magnetometer here is exact (calibrated), so it is compared as a whole vector while
-    # GPS keeps tilt (gps_mag_vector_ratio 1; the default 0.5 tolerates uncalibrated hard iron)
+    # GPS keeps tilt (gps_mag_vector_ratio 1, right for an exact compass; the default 0.5
+    # suits a real calibration's residual and tolerates uncalibrated hard iron)
     # and not learnt online: the learner's own error (0.4 uT here, learnt through the offset
     # step) would tilt the whole-vector reference by its 0.4 deg.
     aided = estimator.replay(t, gyro, f, mag_t_s=t, mag_uT=mag, gps_t_s=gps_t, gps_pos_ned_m=gps_p,
