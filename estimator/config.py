@@ -71,8 +71,11 @@ class DcmConfig:
     # Above this spin rate nothing is rejected by angle (accelerations come and go).
     rejection_spin_limit_rad_s: float = 1.0
     # Field magnitude and vertical component learnt over mag_reference_time_s; a sample off
-    # by more than mag_field_tolerance_ratio (fraction of the magnitude) is not trusted.
+    # by more than mag_field_tolerance_ratio (fraction of the magnitude) is not trusted; where
+    # the compass is calibrated (a calibration here or applied to the readings, or the learner
+    # off) by more than mag_field_tolerance_calibrated_ratio: a calibration leaves about 1 %.
     mag_field_tolerance_ratio: float = 0.05
+    mag_field_tolerance_calibrated_ratio: float = 0.025
     mag_reference_time_s: float = 30.0
     # The local field from a world magnetic model (magnitude, uT; 0: none, learnt as above) and
     # its inclination (dip, down positive): given, a sample off its magnitude or vertical
@@ -217,6 +220,7 @@ class DcmConfig:
             "gravity_reject_angle_rad",
             "heading_reject_angle_rad",
             "mag_field_tolerance_ratio",
+            "mag_field_tolerance_calibrated_ratio",
             "mag_reference_time_s",
             "mag_model_tolerance_ratio",
             "motion_filter_time_s",

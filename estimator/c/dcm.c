@@ -13,6 +13,10 @@
 /* The magnetic model's tolerance, as a multiple of the trusted field's recent deviation from
  * it (mag_trust). */
 #define MAG_MODEL_MARGIN DCM_REAL(3)
+/* The least share, sin^2 of the angle between the specific force and the field (18 deg), of
+ * a rotation about the specific force that a calibrated compass sees and dcm_update_mag
+ * scales up: nearer the field's direction what it sees is mostly its own error. */
+#define MIN_SEEN_ABOUT_SPECIFIC_FORCE DCM_REAL(0.1)
 
 dcm_settings dcm_settings_default(void)
 {
@@ -48,6 +52,7 @@ dcm_settings dcm_settings_default(void)
     s.recovery_angle_rad = DCM_REAL(0.05);
     s.recovery_fallback_time_s = DCM_REAL(30);
     s.mag_field_tolerance_ratio = DCM_REAL(0.05);
+    s.mag_field_tolerance_calibrated_ratio = DCM_REAL(0.025);
     s.mag_reference_time_s = DCM_REAL(30);
     s.mag_field_uT = DCM_REAL(0);
     s.mag_inclination_rad = DCM_REAL(0);
@@ -112,7 +117,7 @@ bool dcm_settings_valid(const dcm_settings *s)
         s->gps_reset_time_s,       s->baro_gain_per_s,           s->baro_offset_time_s,
         s->accel_offset_ki_per_s,  s->accel_offset_limit_m_s2,   s->gps_heading_ratio,
         s->gps_mag_vector_ratio,   s->mag_iron_memory_s,         s->gravity_filter_time_s,
-        s->mag_iron_memory_calibrated_s,
+        s->mag_iron_memory_calibrated_s, s->mag_field_tolerance_calibrated_ratio,
         s->mag_iron_min_turn_rad,  s->gps_course_speed_m_s,      s->gps_course_time_s,
         s->mag_field_uT,           s->mag_inclination_rad,       s->mag_model_tolerance_ratio,
         s->gps_pos_reject_m,       s->gps_vel_reject_m_s,        s->baro_reject_pa,
@@ -136,6 +141,7 @@ bool dcm_settings_valid(const dcm_settings *s)
            s->startup_gain_ratio >= 1 && s->spin_gain_ref_rad_s > 0 && s->spin_gain_max_ratio >= 1 &&
            s->spin_integral_limit_rad_s >= 0 && s->gravity_reject_angle_rad > 0 &&
            s->heading_reject_angle_rad > 0 && s->recovery_time_s >= 0 && s->mag_field_tolerance_ratio > 0 &&
+           s->mag_field_tolerance_calibrated_ratio > 0 &&
            s->mag_reference_time_s > 0 && s->rejection_spin_limit_rad_s >= 0 && s->motion_filter_time_s > 0 &&
            s->turn_trust_rate_rad_s > 0 && s->recovery_accel_tolerance_m_s2 >= 0 && s->recovery_angle_rad >= 0 &&
            s->recovery_fallback_time_s >= 0 && s->rest_rate_rad_s >= 0 && s->rest_accel_m_s2 >= 0 &&
@@ -1400,7 +1406,8 @@ static dcm_real mag_trust(dcm_state *state, dcm_real norm_uT, dcm_real down_uT, 
     dcm_real deviation = dcm_fabs(norm_uT - ref_norm);
     dcm_real dip_deviation = dcm_fabs(down_uT - ref_down);
     deviation = dip_deviation > deviation ? dip_deviation : deviation;
-    dcm_real tolerance_ratio = s->mag_field_tolerance_ratio;
+    dcm_real tolerance_ratio = state->compass_calibrated ? s->mag_field_tolerance_calibrated_ratio
+                                                         : s->mag_field_tolerance_ratio;
     if (model) {
         /* Against the model: MAG_MODEL_MARGIN times how far the trusted field has been off it
          * of late, between the learnt reference's tolerance and mag_model_tolerance_ratio.
@@ -1571,8 +1578,23 @@ void dcm_update_mag(dcm_state *state, double t_s, const dcm_real mag_raw_uT[3])
         dcm_real m_e[3] = {north, east, down}, e[3];
         dcm_cross3(m_e, m_ref, e);
         dcm_real inv = DCM_REAL(1) / (field_norm * ref_norm + TINY); /* |m_ref| = ref_norm */
+        /* The rotation a f about the specific force f is the one GPS cannot see, and the
+         * compass sees only its part across the field m: e = a (f - (f.m) m) (unit vectors),
+         * so e.f = a (1 - (f.m)^2), a fifth of a in level flight at a 63 deg dip. A
+         * calibrated compass's e.f is scaled up to a: with a 3 % yaw gyro scale error that
+         * rotation is what tilts a 45 deg turn. An uncalibrated one's is left as it is: its
+         * iron error would be scaled up too. */
+        dcm_real f_e[3], about_f = DCM_REAL(0);
+        to_earth(state, state->accel_lp_m_s2, f_e);
+        dcm_real f2 = dcm_dot3(f_e, f_e);
+        if (state->compass_calibrated && f2 > TINY) {
+            dcm_real fm = dcm_dot3(f_e, m_e);
+            dcm_real seen = DCM_REAL(1) - fm * fm / (f2 * field_norm * field_norm);
+            seen = seen < MIN_SEEN_ABOUT_SPECIFIC_FORCE ? MIN_SEEN_ABOUT_SPECIFIC_FORCE : seen;
+            about_f = dcm_dot3(e, f_e) * inv / f2 * (DCM_REAL(1) / seen - DCM_REAL(1)); /* the part to add */
+        }
         for (int i = 0; i < 3; i++) {
-            c_earth[i] += w * e[i] * inv;
+            c_earth[i] += w * (e[i] * inv + about_f * f_e[i]);
         }
     }
     dcm_real error_body[3];

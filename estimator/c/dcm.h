@@ -102,8 +102,13 @@ typedef struct {
     dcm_real recovery_fallback_time_s;   /* 30 */
     /* Magnetic disturbance: the field's magnitude and its vertical component are learnt
      * (averaged over mag_reference_time_s); a sample deviating from either by more than
-     * mag_field_tolerance_ratio of the magnitude is not trusted. */
+     * mag_field_tolerance_ratio of the magnitude is not trusted; where the compass is
+     * calibrated (compass_calibrated below: a calibration in these settings or applied to
+     * the readings, or the learner off) by more than mag_field_tolerance_calibrated_ratio.
+     * A calibration leaves tenths of a uT (about 1 % of the field), and a local field ramping
+     * in has moved the heading a degree by the time it passes 5 %. */
     dcm_real mag_field_tolerance_ratio;        /* 0.05 (5%) */
+    dcm_real mag_field_tolerance_calibrated_ratio; /* 0.025 */
     dcm_real mag_reference_time_s;       /* 30 */
     /* The local field from a world magnetic model, as a flight controller has it for its
      * position: magnitude (0: none, the reference is learnt from the readings as above) and
@@ -189,7 +194,8 @@ typedef struct {
     /* While GPS keeps tilt, the magnetometer is compared as a whole vector with the learnt
      * field (this weight) instead of by tilt-compensated heading alone: in a bank a tilt
      * error leaks into that heading times the dip's tangent, with a sign that turns with
-     * the turn. 0: heading only, as without GPS. */
+     * the turn. 0: heading only, as without GPS. A calibrated compass's view of the rotation
+     * about the specific force, which GPS cannot see, is scaled to its full size. */
     dcm_real gps_mag_vector_ratio;       /* 0.5 (1 suits an exact magnetometer, not a real calibration) */
     /* Online iron learner (dcm_iron.c): hard iron and a symmetric soft iron, from pairs of
      * readings at least mag_iron_min_turn_rad apart (by the gyro) and the rotation between

@@ -66,25 +66,30 @@ def test_gps_tilt_holds_inclination_in_sustained_45_deg_turn():
     gyro = gyro + np.where(t[:, None] > 30.0, np.radians([0.3, -0.3, 0.0]), 0.0)
     gps_t, gps_p, gps_v = _gps(t, pos, vel)
     plain = estimator.replay(t, gyro, f, mag_t_s=t, mag_uT=mag, config=_config())
-    # The magnetometer here is exact (calibrated), so it is compared as a whole vector while
-    # GPS keeps tilt (gps_mag_vector_ratio 1, right for an exact compass; the default 0.5
-    # suits a real calibration's residual and tolerates uncalibrated hard iron)
-    # and not learnt online: the learner's own error (0.4 uT here, learnt through the offset
-    # step) would tilt the whole-vector reference by its 0.4 deg.
+    # The magnetometer here is exact, told calibrated (mag_readings_calibrated): the online
+    # learner is off, whose own error (0.4 uT here, learnt through the offset step) would tilt
+    # the whole-vector reference by its 0.4 deg.
     aided = estimator.replay(t, gyro, f, mag_t_s=t, mag_uT=mag, gps_t_s=gps_t, gps_pos_ned_m=gps_p,
-                             gps_vel_ned_m_s=gps_v, config=_config(gps_mag_vector_ratio=1.0, mag_iron_memory_s=0.0))
+                             gps_vel_ned_m_s=gps_v, config=_config(mag_readings_calibrated=True))
     default = estimator.replay(t, gyro, f, mag_t_s=t, mag_uT=mag, gps_t_s=gps_t, gps_pos_ned_m=gps_p,
                                gps_vel_ned_m_s=gps_v, config=_config())
-    turn = t > 45.0  # from 10 s after the roll-in
+    turn = t > 45.0  # from 15 s after the step, 10 s after the roll-in
     plain_incl = _inclination_deg(plain.R_body_to_ned, R)[turn]
     aided_incl = _inclination_deg(aided.R_body_to_ned, R)[turn]
     # The gravity-only filter rides the gyro and is pulled towards "level" (1.41 g along body
     # z): it shows degrees; the GPS reference removes the turn's acceleration exactly.
     default_incl = _inclination_deg(default.R_body_to_ned, R)[turn]
-    print(f"45 deg turn, inclination max: gravity only {plain_incl.max():.2f} deg, GPS aided {aided_incl.max():.3f} deg,"
-          f" default vector weight {default_incl.max():.2f} deg")
+    aided_rms = float(np.sqrt(np.mean(aided_incl**2)))
+    print(f"45 deg turn, inclination max: gravity only {plain_incl.max():.2f} deg, GPS aided {aided_incl.max():.3f} deg"
+          f" (RMS {aided_rms:.3f}), the online learner on {default_incl.max():.2f} deg")
     assert plain_incl.max() > 2.0
-    assert aided_incl.max() < 0.5, aided_incl.max()
+    # What is left is the step's transient: 0.42 deg/s against the GPS tilt loop's 0.2/s in a
+    # turn at 10 deg/s leaves up to 1.6 deg until the integrator has the new offset, less
+    # with the compass's share (measured 0.68 deg at 45 s, 0.21 RMS). Without the compass's
+    # rotation about the specific force scaled to its full size (dcm_update_mag) it was 1.48
+    # and 0.48.
+    assert aided_incl.max() < 1.0, aided_incl.max()
+    assert aided_rms < 0.3, aided_rms
     assert default_incl.max() < plain_incl.max()
     assert aided.vel_ned_m_s.shape == (len(t), 3) and aided.pos_ned_m.shape == (len(t), 3)
     assert plain.vel_ned_m_s is None
@@ -535,3 +540,64 @@ def test_accel_offset_not_learnt_from_a_turns_attitude_error():
                            baro_t_s=baro_t, baro_pressure_pa=baro_p, config=_config())
     # measured 0.006 m/s^2 at most (the roll-in and roll-out, where the flight is nearly steady)
     assert np.abs(est.accel_offset_m_s2).max() < 0.03
+
+
+# A calibrated compass (told so by mag_readings_calibrated): it alone sets the rotation about the
+# specific force, which GPS cannot see, and a field off the magnetic model by more than a
+# calibration leaves is a disturbance.
+
+FIELD_UT = float(np.linalg.norm(FIELD_NED_UT))
+INCLINATION_RAD = float(np.arctan2(FIELD_NED_UT[2], np.hypot(FIELD_NED_UT[0], FIELD_NED_UT[1])))
+
+
+def test_yaw_gyro_scale_error_in_a_turn_is_held_by_the_compass():
+    """A 3 % scale error on the yaw gyro (an MPU-6000's tolerance) in the 45 deg turn: body z
+    reads 0.21 deg/s too much, a rotation about the specific force (along body z in a
+    coordinated turn). GPS cannot see it and the compass sees a fifth of it (1 - (f.m)^2 at
+    this dip), so unless that fifth is scaled to its full size the rotation is corrected
+    slowly and tilts the turn by a share of the heading error it leaves."""
+    t, R, gyro, f, mag, pos, vel = _flight(150.0, 45.0)
+    gyro = gyro * [1.0, 1.0, 1.03]
+    gps_t, gps_p, gps_v = _gps(t, pos, vel)
+    est = estimator.replay(t, gyro, f, mag_t_s=t, mag_uT=mag, gps_t_s=gps_t, gps_pos_ned_m=gps_p,
+                           gps_vel_ned_m_s=gps_v, config=_config(mag_readings_calibrated=True))
+    incl = _inclination_deg(est.R_body_to_ned, R)
+    turn_rms = float(np.sqrt(np.mean(incl[t > 45.0] ** 2)))
+    late_rms = float(np.sqrt(np.mean(incl[t > 120.0] ** 2)))
+    print(f"inclination RMS from 10 s after the roll-in {turn_rms:.3f} deg, over the last 30 s {late_rms:.3f}")
+    # Measured 0.48 and 0.047; with the compass's view unscaled 0.80 and 0.116. The bounds
+    # leave a quarter and two thirds of margin and fail the unscaled view.
+    assert turn_rms < 0.6
+    assert late_rms < 0.08
+
+
+def _straight_through_a_local_field(tolerance_ratio: float) -> tuple[np.ndarray, np.ndarray]:
+    """Straight GPS-aided flight past a local field of 20 uT (that of the shipped
+    magnetic-disturbance, 40 % of the Earth's) ramping in over 5 s at 100 s and out at 140 s,
+    the magnetic model given. Returns the times and the heading error (deg)."""
+    t, R, gyro, f, mag, pos, vel = _flight(200.0, 0.0, turn_start_s=1e9)
+    ramp = np.clip((t - 100.0) / 5.0, 0.0, 1.0) * np.clip((145.0 - t) / 5.0, 0.0, 1.0)
+    mag = mag + np.einsum("nji,j->ni", R, [12.0, 15.0, -5.0]) * ramp[:, None]
+    gps_t, gps_p, gps_v = _gps(t, pos, vel)
+    config = _config(mag_readings_calibrated=True, mag_field_uT=FIELD_UT, mag_inclination_rad=INCLINATION_RAD,
+                     mag_field_tolerance_calibrated_ratio=tolerance_ratio)
+    est = estimator.replay(t, gyro, f, mag_t_s=t, mag_uT=mag, gps_t_s=gps_t, gps_pos_ned_m=gps_p,
+                           gps_vel_ned_m_s=gps_v, config=config)
+    return t, np.degrees(np.abs(heading_error_rad(est.R_body_to_ned, R)))
+
+
+def test_calibrated_compass_distrusts_a_ramping_local_field_sooner():
+    """The tolerance narrows to three times the trusted field's recent deviation from the model
+    (none here) over mag_reference_time_s, down to its floor: 2.5 % (1.2 uT) for a calibrated
+    compass, 5 % otherwise. A field ramping in passes the floor partway, and until then turns
+    the heading."""
+    default = estimator.DcmConfig().mag_field_tolerance_calibrated_ratio
+    t, heading_deg = _straight_through_a_local_field(default)
+    _, wide_deg = _straight_through_a_local_field(estimator.DcmConfig().mag_field_tolerance_ratio)
+    print(f"heading error max {heading_deg.max():.2f} deg; with the uncalibrated floor {wide_deg.max():.2f}")
+    assert heading_deg[t < 100.0].max() < 0.01  # exact readings before the field
+    # Measured 2.15 deg (7.28 with the 5 % floor): a reading trusted fully up to half the
+    # tolerance, 0.6 uT across the 21 uT horizontal field, may still turn it 1.6 deg, and
+    # the ramp-in and ramp-out each pass through the band between half and all of it.
+    assert heading_deg.max() < 3.0
+    assert wide_deg.max() > 2 * heading_deg.max()  # the failure the narrower floor guards against
