@@ -64,6 +64,9 @@ def run_dcm(
     # readings a driver calibrated (calibration = "rig") count as a calibrated compass's
     if "mag" in meas.meta.get("calibration", {}):
         model["mag_readings_calibrated"] = True
+    # the full scale the gyro's driver configured, at which its readings clip
+    if "gyro_range_rad_s" in meas.meta:
+        model["gyro_range_rad_s"] = float(meas.meta["gyro_range_rad_s"])
     config = estimator.DcmConfig(**{"mag_declination_rad": meas.meta["mag_declination_rad"], **model, **overrides})
     mag_uT = meas.mag_uT
     if mag_calibration is not None:

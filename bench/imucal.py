@@ -60,6 +60,8 @@ MIN_ACCEL_SPREAD_M_S2 = 0.3 * GRAVITY_M_S2
 MIN_GYRO_SPREAD_RAD_S = np.radians(10.0)
 MIN_TEMPERATURE_SPREAD_K = 0.05  # below this the temperature term is not separable from the offset
 MIN_SAMPLES = 200
+# a gyro reading beyond this share of its full scale is clipped, as the DCM counts it (dcm.c)
+CLIPPED_FRACTION = 0.995
 CLIPPED_PLATEAU = 5  # samples at one extreme: more than a quantised peak holds at these rates
 MG = GRAVITY_M_S2 / 1000.0  # m/s^2 per milli-g, as datasheets give offsets
 STANDARD_TEMPERATURE_K = 288.15
@@ -92,11 +94,18 @@ class ImuCalibration:
                 (temperature - temperature[0]) * self.gyro_temp_coeff_rad_s_k)
 
     def apply(self, meas: Measurements) -> Measurements:
-        """The readings the estimator is given: accelerometer and gyro corrected."""
+        """The readings the estimator is given: accelerometer and gyro corrected. A gyro
+        axis the raw reading clipped on (at the full scale, meta ``gyro_range_rad_s``) is
+        passed on at full scale, as it came: corrected, it would no longer show the clip to
+        the estimator."""
         accel_taken, gyro_taken = self.temperature_terms(meas)
         accel = np.asarray(meas.accel_m_s2, dtype=np.float64) - self.accel_offset_m_s2 - accel_taken
-        gyro = np.asarray(meas.gyro_rad_s, dtype=np.float64) - gyro_taken
-        return dataclasses.replace(meas, accel_m_s2=accel @ self.accel_matrix.T, gyro_rad_s=gyro @ self.gyro_matrix.T)
+        raw = np.asarray(meas.gyro_rad_s, dtype=np.float64)
+        gyro = (raw - gyro_taken) @ self.gyro_matrix.T
+        if "gyro_range_rad_s" in meas.meta:
+            clipped = np.abs(raw) >= CLIPPED_FRACTION * float(meas.meta["gyro_range_rad_s"])
+            gyro = np.where(clipped, raw, gyro)
+        return dataclasses.replace(meas, accel_m_s2=accel @ self.accel_matrix.T, gyro_rad_s=gyro)
 
     def raw_offsets(self, est: Estimate, meas: Measurements) -> Estimate:
         """The Estimate of ``apply(meas)`` with its offsets as the raw sensor's: what the

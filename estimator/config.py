@@ -35,6 +35,9 @@ class DcmConfig:
     max_dt_s: float = 0.5
     # Readings beyond these per-axis magnitudes are rejected as corrupt.
     gyro_reject_rad_s: float = 100.0
+    # The gyro's full scale as its driver configured it (0: not known): readings within 0.5 %
+    # of it are clipped, counted, and start-up begins again once they are back in range.
+    gyro_range_rad_s: float = 0.0
     accel_reject_m_s2: float = 2000.0
     mag_reject_uT: float = 10000.0
     # Nor do GPS fixes and barometer samples beyond these (a first fix is taken outright).
@@ -203,6 +206,7 @@ class DcmConfig:
             "gravity_filter_time_s",
             "mag_iron_memory_s",
             "mag_iron_memory_calibrated_s",
+            "gyro_range_rad_s",
             "gps_course_speed_m_s",
             "gps_course_time_s",
             "mag_field_uT",

@@ -115,6 +115,8 @@ def simulate(
             "baro_rate_hz": profile.baro.rate_hz,
             "gps_rate_hz": profile.gps.rate_hz,
             "gps_delay_s": profile.gps.latency_s,
+            # an ideal gyro (range infinite) never clips
+            **({"gyro_range_rad_s": profile.gyro.range_rad_s} if math.isfinite(profile.gyro.range_rad_s) else {}),
             "injected": injected,
         },
     )

@@ -13,6 +13,9 @@
 /* The magnetic model's tolerance, as a multiple of the trusted field's recent deviation from
  * it (mag_trust). */
 #define MAG_MODEL_MARGIN DCM_REAL(3)
+/* A gyro reading beyond this fraction of the full scale is clipped (gyro_range_rad_s): a
+ * 16-bit part's last 160 codes, where its noise would reach only at the range itself. */
+#define CLIPPED_FRACTION DCM_REAL(0.995)
 /* The least share, sin^2 of the angle between the specific force and the field (18 deg), of
  * a rotation about the specific force that a calibrated compass sees and dcm_update_mag
  * scales up: nearer the field's direction what it sees is mostly its own error. */
@@ -32,6 +35,7 @@ dcm_settings dcm_settings_default(void)
     s.gyro_bias_limit_rad_s = DCM_REAL(0.4);
     s.max_dt_s = DCM_REAL(0.5);
     s.gyro_reject_rad_s = DCM_REAL(100);
+    s.gyro_range_rad_s = DCM_REAL(0);
     s.accel_reject_m_s2 = DCM_REAL(2000);
     s.mag_reject_uT = DCM_REAL(10000);
     s.gps_pos_reject_m = DCM_REAL(1e8);
@@ -117,7 +121,7 @@ bool dcm_settings_valid(const dcm_settings *s)
         s->gps_reset_time_s,       s->baro_gain_per_s,           s->baro_offset_time_s,
         s->accel_offset_ki_per_s,  s->accel_offset_limit_m_s2,   s->gps_heading_ratio,
         s->gps_mag_vector_ratio,   s->mag_iron_memory_s,         s->gravity_filter_time_s,
-        s->mag_iron_memory_calibrated_s, s->mag_field_tolerance_calibrated_ratio,
+        s->mag_iron_memory_calibrated_s, s->mag_field_tolerance_calibrated_ratio, s->gyro_range_rad_s,
         s->mag_iron_min_turn_rad,  s->gps_course_speed_m_s,      s->gps_course_time_s,
         s->mag_field_uT,           s->mag_inclination_rad,       s->mag_model_tolerance_ratio,
         s->gps_pos_reject_m,       s->gps_vel_reject_m_s,        s->baro_reject_pa,
@@ -141,7 +145,7 @@ bool dcm_settings_valid(const dcm_settings *s)
            s->startup_gain_ratio >= 1 && s->spin_gain_ref_rad_s > 0 && s->spin_gain_max_ratio >= 1 &&
            s->spin_integral_limit_rad_s >= 0 && s->gravity_reject_angle_rad > 0 &&
            s->heading_reject_angle_rad > 0 && s->recovery_time_s >= 0 && s->mag_field_tolerance_ratio > 0 &&
-           s->mag_field_tolerance_calibrated_ratio > 0 &&
+           s->mag_field_tolerance_calibrated_ratio > 0 && s->gyro_range_rad_s >= 0 &&
            s->mag_reference_time_s > 0 && s->rejection_spin_limit_rad_s >= 0 && s->motion_filter_time_s > 0 &&
            s->turn_trust_rate_rad_s > 0 && s->recovery_accel_tolerance_m_s2 >= 0 && s->recovery_angle_rad >= 0 &&
            s->recovery_fallback_time_s >= 0 && s->rest_rate_rad_s >= 0 && s->rest_accel_m_s2 >= 0 &&
@@ -1116,6 +1120,14 @@ void dcm_update_imu(dcm_state *state, double t_s, const dcm_real gyro_rad_s[3],
     }
     d->imu_updates++;
     d->gravity_correction_applied = false;
+    /* Clipped readings (see gyro_range_rad_s): counted, and when they end, start-up again. */
+    bool clipped = s->gyro_range_rad_s > DCM_REAL(0) && !within(gyro_rad_s, CLIPPED_FRACTION * s->gyro_range_rad_s);
+    if (clipped) {
+        d->gyro_clipped_samples++;
+    } else if (state->gyro_clipped) {
+        begin_startup(state);
+    }
+    state->gyro_clipped = clipped;
     for (int i = 0; i < 3; i++) {
         state->last_accel_m_s2[i] = accel_m_s2[i];
     }

@@ -49,6 +49,13 @@ typedef struct {
     dcm_real gyro_reject_rad_s;      /* 100 (5730 deg/s) */
     dcm_real accel_reject_m_s2;      /* 2000 (about 200 g) */
     dcm_real mag_reject_uT;          /* 10000 (10 mT) */
+    /* The gyro's full scale, as its driver configured it (0: not known). A reading within
+     * 0.5 % of it on any axis is clipped: the body turned faster than measured, and by an
+     * unknown angle. The sample is still integrated (the reading is the best there is), and
+     * once the readings are back in range the start-up phase begins again, to find tilt and
+     * heading anew from the references, which the angle lost may put beyond their rejection
+     * angles for good. */
+    dcm_real gyro_range_rad_s;       /* 0 */
     /* Nor do GPS fixes and barometer samples beyond these (a first fix is taken outright:
      * 1e308 m/s would overflow the navigation state). */
     dcm_real gps_pos_reject_m;       /* 1e8 (beyond the Earth's size) */
@@ -272,6 +279,7 @@ typedef struct {
     uint32_t imu_updates;             /* IMU samples accepted */
     uint32_t mag_updates;             /* mag samples accepted */
     uint32_t rejected_imu_samples;    /* non-finite or out-of-range gyro/accel/time */
+    uint32_t gyro_clipped_samples;    /* gyro readings at its full scale (gyro_range_rad_s) */
     uint32_t rejected_mag_samples;    /* non-finite, zero or out-of-range field, or bad time */
     uint32_t nonpositive_dt_count;    /* duplicate or backwards IMU timestamps */
     uint32_t gap_count;               /* IMU intervals longer than max_dt_s */
@@ -286,7 +294,7 @@ typedef struct {
     uint32_t mag_iron_pairs;          /* reading pairs the iron learner used */
     uint32_t mag_iron_rejected_pairs; /* pairs the accelerometer or a field changing between the readings refuted */
     dcm_real mag_iron_residual_uT;    /* RMS of the recent pairs' residuals, the learner's gate */
-    uint32_t startups;                /* start-up phases begun (init, rebuild, gap) */
+    uint32_t startups;                /* start-up phases begun (init, rebuild, gap, recovery, clip) */
     /* GPS and barometer aiding. */
     dcm_real gps_tilt_weight;         /* weight of the last GPS tilt correction, 0..1 */
     dcm_real gps_tilt_error_rad;      /* tilt error seen by the last fix */
@@ -388,6 +396,7 @@ typedef struct {
     bool attitude_initialised;        /* levelled from the first accelerometer sample */
     bool heading_initialised;         /* heading set from a magnetometer, the GPS course or by the caller */
     bool have_imu_time;
+    bool gyro_clipped;                /* the last accepted gyro reading was at full scale */
     bool have_mag;
     bool have_accel_ned;
     bool have_forward_speed;

@@ -50,7 +50,7 @@ static const field SETTINGS_FIELDS[] = {
     SETTING(gps_reset_time_s), SETTING(baro_gain_per_s), SETTING(baro_offset_time_s),
     SETTING(accel_offset_ki_per_s), SETTING(accel_offset_limit_m_s2), SETTING(gps_heading_ratio),
     SETTING(gps_mag_vector_ratio), SETTING(mag_iron_memory_s), SETTING(mag_iron_memory_calibrated_s),
-    SETTING(gravity_filter_time_s), SETTING(mag_field_tolerance_calibrated_ratio),
+    SETTING(gravity_filter_time_s), SETTING(mag_field_tolerance_calibrated_ratio), SETTING(gyro_range_rad_s),
     SETTING(mag_iron_min_turn_rad), SETTING(gps_course_speed_m_s), SETTING(gps_course_time_s),
     SETTING(mag_field_uT), SETTING(mag_inclination_rad), SETTING(mag_model_tolerance_ratio),
     SETTING(gps_pos_reject_m), SETTING(gps_vel_reject_m_s), SETTING(baro_reject_pa),
@@ -244,7 +244,7 @@ static PyObject *diagnostics_to_dict(const dcm_diagnostics *d)
         FLAG(heading_rejected) || FLAG(gravity_recovering) || FLAG(heading_recovering) || FLAG(in_startup) ||
         REAL(gravity_error_rad) || REAL(heading_error_rad) || REAL(accel_trust) || REAL(heading_trust) ||
         REAL(gain_factor) || REAL(spin_rate_rad_s) || REAL(turn_rate_rad_s) || REAL(gravity_evidence_s) || REAL(accel_noise_m_s2) || FLAG(at_rest) || COUNT(imu_updates) || COUNT(mag_updates) ||
-        COUNT(rejected_imu_samples) || COUNT(rejected_mag_samples) || COUNT(nonpositive_dt_count) ||
+        COUNT(rejected_imu_samples) || COUNT(gyro_clipped_samples) || COUNT(rejected_mag_samples) || COUNT(nonpositive_dt_count) ||
         COUNT(gap_count) || COUNT(renorm_exact_count) || COUNT(rebuild_count) || COUNT(heading_resets) ||
         COUNT(bias_clamped_count) || COUNT(gravity_rejections) || COUNT(heading_rejections) ||
         COUNT(mag_disturbed_count) || COUNT(recoveries) || COUNT(startups) || COUNT(mag_iron_pairs) ||

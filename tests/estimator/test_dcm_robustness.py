@@ -177,6 +177,38 @@ def test_faults_cause_no_harm_and_the_estimate_recovers(precision, fault):
     assert err_deg[t_true > 50].max() < 1.0
 
 
+def test_clipping_at_a_known_full_scale_restarts_the_start_up(precision):
+    """A 2 s roll at 300 deg/s read by a gyro of 100 deg/s full scale (the ADIS16490's) loses
+    400 deg of roll, 40 off the true attitude, then rest. Told the range (gyro_range_rad_s),
+    the estimator counts the clipped readings and, once they end, begins start-up again,
+    whose raised gains and open rejection find tilt and heading in seconds. Not told, the
+    references stay rejected until the accelerometer has shown itself to be gravity for
+    recovery_time_s (10 s), and heading after as long again."""
+    rate_hz = 200.0
+    t = np.arange(0.0, 40.0, 1.0 / rate_hz)
+    spin = (t >= 10.0) & (t < 12.0)
+    omega = np.where(spin[:, None], np.deg2rad([300.0, 0.0, 0.0]), 0.0)
+    roll_rad = np.concatenate([[0.0], np.cumsum(omega[:-1, 0]) / rate_hz])  # exact for a piecewise-constant rate
+    R = np.stack([euler(np.rad2deg(r), 0.0, 0.0) for r in roll_rad])
+    range_rad_s = np.deg2rad(100.0)
+    gyro = np.clip(omega, -range_rad_s, range_rad_s)
+    accel, mag = at_rest_accel(R), body_field(R)
+    err_at_5_s = {}
+    for told in (False, True):
+        config = estimator.DcmConfig(mag_declination_rad=DECLINATION_RAD, gyro_range_rad_s=range_rad_s if told else 0.0)
+        est = estimator.replay(t, gyro, accel, mag_t_s=t, mag_uT=mag, config=config, precision=precision)
+        _assert_finite(est)
+        err_deg = np.rad2deg(angle_error_rad(est.R_body_to_ned, R))
+        assert err_deg[np.searchsorted(t, 12.0)] > 30  # the clip really threw it off
+        err_at_5_s[told] = float(err_deg[np.searchsorted(t, 17.0)])
+        assert est.meta["diagnostics"]["gyro_clipped_samples"] == (400 if told else 0)
+    print(f"error 5 s after the clipped roll: told the range {err_at_5_s[True]:.2f} deg, not told {err_at_5_s[False]:.1f}")
+    # Told: 0.5 deg measured (double), the start-up's gains closing 40 deg in 5 s; not told,
+    # 34 deg, still waiting for the recovery.
+    assert err_at_5_s[True] < 1.0
+    assert err_at_5_s[False] > 20.0
+
+
 @pytest.mark.parametrize("pitch_deg", [90.0, -90.0, 89.999, -89.999])
 def test_euler_well_defined_at_vertical_pitch(precision, pitch_deg):
     R_true = euler(25, pitch_deg, 40)

@@ -61,6 +61,28 @@ def test_readings_at_the_sensors_range_stay_out_of_the_fit(gimbal_truth):
     assert e["gyro_gain_error"] < 2e-4
 
 
+
+def test_clipped_readings_are_passed_on_at_full_scale(gimbal_truth):
+    """Corrected, a clipped reading would no longer sit at the full scale where the DCM sees
+    the clip (gyro_range_rad_s): the driver passes that axis on as it came, the rest
+    corrected, and the DCM counts every sample with a clipped axis."""
+    from sensors.settings import SensorSettings
+
+    meas = sensors.simulate(gimbal_truth, SensorSettings(profile="tactical"), SEED)
+    cal = imucal.fit(meas, gimbal_truth)
+    out = cal.apply(meas).gyro_rad_s
+    range_rad_s = meas.meta["gyro_range_rad_s"]
+    assert range_rad_s == pytest.approx(np.radians(100.0))
+    clipped = np.abs(meas.gyro_rad_s) >= imucal.CLIPPED_FRACTION * range_rad_s
+    assert clipped.sum() > 100  # the programme's turns peak at 112 deg/s
+    np.testing.assert_array_equal(out[clipped], meas.gyro_rad_s[clipped])
+    assert np.all(np.abs(out[~clipped]) < imucal.CLIPPED_FRACTION * range_rad_s + np.radians(1.0))
+    est = cal.run(run_dcm, meas)
+    # every clipped sample counted; 16 more whose correction took an axis read just under the
+    # full scale to within 0.5 % of it, the same test the DCM makes
+    at_full_scale = int((np.abs(out) >= imucal.CLIPPED_FRACTION * range_rad_s).any(axis=1).sum())
+    assert est.meta["diagnostics"]["gyro_clipped_samples"] == at_full_scale >= int(clipped.any(axis=1).sum())
+
 def test_a_quantised_unit_without_noise_is_fitted_not_refused(gimbal_truth):
     """Without noise, a quantised sensor reads the gimbal's steady turns and holds as one value
     over many samples, as a clipped one would at its range; it is not clipped (the reference
