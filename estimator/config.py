@@ -61,6 +61,9 @@ class DcmConfig:
     # A reference off by more than its angle is ignored (acceleration, magnetic disturbance).
     gravity_reject_angle_rad: float = 0.14
     heading_reject_angle_rad: float = 0.35
+    # A calibrated compass's heading while GPS keeps tilt: good to tenths of a degree, so one
+    # off by more than this is a local field (without GPS the tilt's error leaks into it).
+    heading_reject_angle_calibrated_rad: float = 0.087
     # Recovery on evidence: gravity is followed again once |a| has stayed within
     # recovery_accel_tolerance_m_s2 of its learnt quiet value and the accelerometer's earth-axes
     # direction within recovery_angle_rad, for recovery_time_s; heading once it has disagreed
@@ -223,6 +226,7 @@ class DcmConfig:
             "spin_gain_ref_rad_s",
             "gravity_reject_angle_rad",
             "heading_reject_angle_rad",
+            "heading_reject_angle_calibrated_rad",
             "mag_field_tolerance_ratio",
             "mag_field_tolerance_calibrated_ratio",
             "mag_reference_time_s",
@@ -247,6 +251,11 @@ class DcmConfig:
         for name in ("startup_gain_ratio", "spin_gain_max_ratio"):
             if getattr(self, name) < 1:
                 raise ValueError(f"DcmConfig.{name} must be >= 1, got {getattr(self, name)!r}")
+        if self.heading_reject_angle_calibrated_rad > self.heading_reject_angle_rad:
+            raise ValueError(
+                f"DcmConfig.heading_reject_angle_calibrated_rad must not exceed heading_reject_angle_rad "
+                f"({self.heading_reject_angle_rad!r}), got {self.heading_reject_angle_calibrated_rad!r}"
+            )
         if self.accel_trust_zero_m_s2 <= self.accel_trust_full_m_s2:
             raise ValueError(
                 f"DcmConfig.accel_trust_zero_m_s2 must exceed accel_trust_full_m_s2 "

@@ -51,6 +51,7 @@ dcm_settings dcm_settings_default(void)
     s.gravity_reject_angle_rad = DCM_REAL(0.14);
     s.rejection_spin_limit_rad_s = DCM_REAL(1);
     s.heading_reject_angle_rad = DCM_REAL(0.35);
+    s.heading_reject_angle_calibrated_rad = DCM_REAL(0.087);
     s.recovery_time_s = DCM_REAL(10);
     s.recovery_accel_tolerance_m_s2 = DCM_REAL(0.15);
     s.recovery_angle_rad = DCM_REAL(0.05);
@@ -122,6 +123,7 @@ bool dcm_settings_valid(const dcm_settings *s)
         s->accel_offset_ki_per_s,  s->accel_offset_limit_m_s2,   s->gps_heading_ratio,
         s->gps_mag_vector_ratio,   s->mag_iron_memory_s,         s->gravity_filter_time_s,
         s->mag_iron_memory_calibrated_s, s->mag_field_tolerance_calibrated_ratio, s->gyro_range_rad_s,
+        s->heading_reject_angle_calibrated_rad,
         s->mag_iron_min_turn_rad,  s->gps_course_speed_m_s,      s->gps_course_time_s,
         s->mag_field_uT,           s->mag_inclination_rad,       s->mag_model_tolerance_ratio,
         s->gps_pos_reject_m,       s->gps_vel_reject_m_s,        s->baro_reject_pa,
@@ -146,6 +148,7 @@ bool dcm_settings_valid(const dcm_settings *s)
            s->spin_integral_limit_rad_s >= 0 && s->gravity_reject_angle_rad > 0 &&
            s->heading_reject_angle_rad > 0 && s->recovery_time_s >= 0 && s->mag_field_tolerance_ratio > 0 &&
            s->mag_field_tolerance_calibrated_ratio > 0 && s->gyro_range_rad_s >= 0 &&
+           s->heading_reject_angle_calibrated_rad > 0 && s->heading_reject_angle_calibrated_rad <= s->heading_reject_angle_rad &&
            s->mag_reference_time_s > 0 && s->rejection_spin_limit_rad_s >= 0 && s->motion_filter_time_s > 0 &&
            s->turn_trust_rate_rad_s > 0 && s->recovery_accel_tolerance_m_s2 >= 0 && s->recovery_angle_rad >= 0 &&
            s->recovery_fallback_time_s >= 0 && s->rest_rate_rad_s >= 0 && s->rest_accel_m_s2 >= 0 &&
@@ -226,6 +229,7 @@ bool dcm_init(dcm_state *state, const dcm_settings *settings)
     }
     state->iron_memory_s = calibration ? s->mag_iron_memory_calibrated_s : s->mag_iron_memory_s;
     state->compass_calibrated = calibration || state->iron_memory_s <= DCM_REAL(0);
+    state->cos_heading_reject_calibrated = dcm_cos(s->heading_reject_angle_calibrated_rad);
     state->cos_recovery_angle = dcm_cos(s->recovery_angle_rad);
     state->cos_integral_limit = s->integral_error_limit_rad >= DCM_REAL(3.14159265358979)
                                     ? DCM_REAL(-2)
@@ -478,13 +482,21 @@ static bool accept_gravity(dcm_state *state, dcm_real cos_error, dcm_real dt)
     return false;
 }
 
+/* The cosine of the heading rejection angle in force: heading_reject_angle_calibrated_rad's for
+ * a calibrated compass while GPS keeps tilt, heading_reject_angle_rad's otherwise. */
+static dcm_real heading_reject_cos(const dcm_state *state)
+{
+    return state->compass_calibrated && state->gps_tilt_active > DCM_REAL(0) ? state->cos_heading_reject_calibrated
+                                                                             : state->cos_heading_reject;
+}
+
 /* Heading rejection with recovery: a heading disagreeing for longer than recovery_time_s,
  * while the field passes the disturbance test (trust > 0) and the tilt it is compensated with
  * is trusted, is followed again with start-up gains on heading only. */
 static bool accept_heading(dcm_state *state, dcm_real cos_error, dcm_real field_trust, dcm_real dt)
 {
     dcm_diagnostics *d = &state->diag;
-    if (d->in_startup || cos_error >= state->cos_heading_reject || state->spin2_rad2_s2 > state->rejection_spin_limit2) {
+    if (d->in_startup || cos_error >= heading_reject_cos(state) || state->spin2_rad2_s2 > state->rejection_spin_limit2) {
         state->heading_rejected_s = DCM_REAL(0);
         d->heading_rejected = d->heading_recovering = false;
         return true;
@@ -1625,7 +1637,7 @@ void dcm_update_mag(dcm_state *state, double t_s, const dcm_real mag_raw_uT[3])
     /* In start-up, which has the offset to find, tilt is trusted as far as GPS keeps it. */
     dcm_real gps_tilt = d->in_startup ? state->gps_tilt_active : w;
     tilt_trust = gps_tilt > tilt_trust ? gps_tilt : tilt_trust;
-    if (state->spin2_rad2_s2 <= state->spin_integral_limit2 && cos_error >= state->cos_heading_reject &&
+    if (state->spin2_rad2_s2 <= state->spin_integral_limit2 && cos_error >= heading_reject_cos(state) &&
         tilt_trust > DCM_REAL(0)) {
         integrate_bias(state, error_body, s->heading_ki_per_s2 * startup_ki * startup_ki * trust * tilt_trust * dt);
     }

@@ -90,6 +90,12 @@ typedef struct {
      * would bias that average; sustained ones are large and fall to the |a| trust. */
     dcm_real rejection_spin_limit_rad_s; /* 1 (57 deg/s) */
     dcm_real heading_reject_angle_rad;   /* 0.35 (20 deg) */
+    /* The same for a calibrated compass (compass_calibrated below) while GPS keeps tilt: its
+     * heading is then good to a few tenths of a degree, and one off by more is a local field
+     * (the shipped magnetic-disturbance's turns it by degrees while its magnitude and dip
+     * still pass). Without GPS a tilt error leaks into the heading twice over (the dip's
+     * tangent), and the wide angle holds. */
+    dcm_real heading_reject_angle_calibrated_rad; /* 0.087 (5 deg) */
     /* Recovery. A long disagreement alone proves nothing (an aircraft's turn lasts minutes), so
      * gravity is followed again, with the start-up gains, only on evidence that the
      * accelerometer measures gravity: for recovery_time_s its magnitude has stayed within
@@ -352,7 +358,7 @@ typedef struct {
     dcm_real accel_ned_m_s2[3];
     /* Derived from the settings once, in dcm_init. */
     dcm_real cos_declination, sin_declination;
-    dcm_real cos_gravity_reject, cos_heading_reject;
+    dcm_real cos_gravity_reject, cos_heading_reject, cos_heading_reject_calibrated;
     dcm_real mag_reference_norm_uT;   /* learnt field magnitude, 0 until the first sample */
     dcm_real mag_reference_down_uT;   /* learnt vertical component (NED down) */
     dcm_real mag_model_down_uT;       /* the magnetic model's vertical component */

@@ -51,6 +51,7 @@ static const field SETTINGS_FIELDS[] = {
     SETTING(accel_offset_ki_per_s), SETTING(accel_offset_limit_m_s2), SETTING(gps_heading_ratio),
     SETTING(gps_mag_vector_ratio), SETTING(mag_iron_memory_s), SETTING(mag_iron_memory_calibrated_s),
     SETTING(gravity_filter_time_s), SETTING(mag_field_tolerance_calibrated_ratio), SETTING(gyro_range_rad_s),
+    SETTING(heading_reject_angle_calibrated_rad),
     SETTING(mag_iron_min_turn_rad), SETTING(gps_course_speed_m_s), SETTING(gps_course_time_s),
     SETTING(mag_field_uT), SETTING(mag_inclination_rad), SETTING(mag_model_tolerance_ratio),
     SETTING(gps_pos_reject_m), SETTING(gps_vel_reject_m_s), SETTING(baro_reject_pa),

@@ -46,6 +46,8 @@ def test_every_field_carries_its_unit():
         ("mag_field_uT", -48.0, "mag_field_uT must be >= 0, got -48.0"),
         ("mag_inclination_rad", 2.0, r"mag_inclination_rad must be within -pi/2..pi/2, got 2.0"),
         ("mag_model_tolerance_ratio", 0.0, "mag_model_tolerance_ratio must be > 0, got 0.0"),
+        ("heading_reject_angle_calibrated_rad", 0.5, "heading_reject_angle_calibrated_rad must not exceed heading_reject_angle_rad"),
+        ("gyro_range_rad_s", -1.0, "gyro_range_rad_s must be >= 0, got -1.0"),
     ],
 )
 def test_invalid_values_are_refused_by_name(field, value, message):

@@ -571,33 +571,43 @@ def test_yaw_gyro_scale_error_in_a_turn_is_held_by_the_compass():
     assert late_rms < 0.08
 
 
-def _straight_through_a_local_field(tolerance_ratio: float) -> tuple[np.ndarray, np.ndarray]:
+def _straight_through_a_local_field(tolerance_ratio: float, reject_angle_rad: float) -> tuple[np.ndarray, np.ndarray]:
     """Straight GPS-aided flight past a local field of 20 uT (that of the shipped
     magnetic-disturbance, 40 % of the Earth's) ramping in over 5 s at 100 s and out at 140 s,
-    the magnetic model given. Returns the times and the heading error (deg)."""
+    the magnetic model given, the compass calibrated with this field tolerance floor and
+    heading rejection angle. Returns the times and the heading error (deg)."""
     t, R, gyro, f, mag, pos, vel = _flight(200.0, 0.0, turn_start_s=1e9)
     ramp = np.clip((t - 100.0) / 5.0, 0.0, 1.0) * np.clip((145.0 - t) / 5.0, 0.0, 1.0)
     mag = mag + np.einsum("nji,j->ni", R, [12.0, 15.0, -5.0]) * ramp[:, None]
     gps_t, gps_p, gps_v = _gps(t, pos, vel)
     config = _config(mag_readings_calibrated=True, mag_field_uT=FIELD_UT, mag_inclination_rad=INCLINATION_RAD,
-                     mag_field_tolerance_calibrated_ratio=tolerance_ratio)
+                     mag_field_tolerance_calibrated_ratio=tolerance_ratio,
+                     heading_reject_angle_calibrated_rad=reject_angle_rad)
     est = estimator.replay(t, gyro, f, mag_t_s=t, mag_uT=mag, gps_t_s=gps_t, gps_pos_ned_m=gps_p,
                            gps_vel_ned_m_s=gps_v, config=config)
     return t, np.degrees(np.abs(heading_error_rad(est.R_body_to_ned, R)))
 
 
 def test_calibrated_compass_distrusts_a_ramping_local_field_sooner():
-    """The tolerance narrows to three times the trusted field's recent deviation from the model
-    (none here) over mag_reference_time_s, down to its floor: 2.5 % (1.2 uT) for a calibrated
-    compass, 5 % otherwise. A field ramping in passes the floor partway, and until then turns
-    the heading."""
-    default = estimator.DcmConfig().mag_field_tolerance_calibrated_ratio
-    t, heading_deg = _straight_through_a_local_field(default)
-    _, wide_deg = _straight_through_a_local_field(estimator.DcmConfig().mag_field_tolerance_ratio)
-    print(f"heading error max {heading_deg.max():.2f} deg; with the uncalibrated floor {wide_deg.max():.2f}")
-    assert heading_deg[t < 100.0].max() < 0.01  # exact readings before the field
-    # Measured 2.15 deg (7.28 with the 5 % floor): a reading trusted fully up to half the
-    # tolerance, 0.6 uT across the 21 uT horizontal field, may still turn it 1.6 deg, and
-    # the ramp-in and ramp-out each pass through the band between half and all of it.
-    assert heading_deg.max() < 3.0
-    assert wide_deg.max() > 2 * heading_deg.max()  # the failure the narrower floor guards against
+    """Two tests narrow for a calibrated compass, each enough alone. The field's: its tolerance
+    narrows to three times the trusted field's recent deviation from the model (none here)
+    over mag_reference_time_s, down to a floor of 2.5 % (1.2 uT), 5 % otherwise. The
+    heading's, while GPS keeps tilt: 5 deg, 20 otherwise. A field ramping in passes the
+    narrow ones for a shorter part of its ramp, and until then turns the heading."""
+    default = estimator.DcmConfig()
+    narrow = (default.mag_field_tolerance_calibrated_ratio, default.heading_reject_angle_calibrated_rad)
+    wide = (default.mag_field_tolerance_ratio, default.heading_reject_angle_rad)
+    max_deg = {}
+    for label, tests in (("both", narrow), ("field", (narrow[0], wide[1])), ("heading", (wide[0], narrow[1])),
+                         ("neither", wide)):
+        t, heading_deg = _straight_through_a_local_field(*tests)
+        assert heading_deg[t < 100.0].max() < 0.01  # exact readings before the field
+        max_deg[label] = float(heading_deg.max())
+    print("heading error max (deg), by the tests narrowed: " + ", ".join(f"{k} {v:.2f}" for k, v in max_deg.items()))
+    # Measured 1.52 (both), 2.15 (the field's), 1.65 (the heading's), 7.28 (neither): a reading
+    # trusted fully up to half the field tolerance, 0.6 uT across the 21 uT horizontal field,
+    # may still turn it 1.6 deg, and the ramp-in and ramp-out each pass through the band
+    # between half and all of it.
+    assert max_deg["both"] < 2.0
+    assert max_deg["field"] < 3.0 and max_deg["heading"] < 3.0
+    assert max_deg["neither"] > 2 * max(max_deg["field"], max_deg["heading"])  # the failure each guards against
