@@ -92,12 +92,19 @@ def _adversarial_aiding(rng: np.random.Generator, t: np.ndarray) -> dict[str, np
     return {"gps_t_s": gps_t, "gps_pos_ned_m": pos, "gps_vel_ned_m_s": vel, "baro_t_s": baro_t, "baro_pressure_pa": pressure}
 
 
-@pytest.mark.parametrize("model", [False, True], ids=["learnt field", "magnetic model"])
-def test_fuzz_with_gps_and_baro_keeps_navigation_finite(precision, model):
+@pytest.mark.parametrize("setup", ["learnt field", "magnetic model", "calibrated compass, gyro range known"])
+def test_fuzz_with_gps_and_baro_keeps_navigation_finite(precision, setup):
     """The adversarial IMU and magnetometer streams with GPS and barometer streams corrupted
     alike: position, velocity and the accelerometer offset stay finite as well. A first fix
-    of 1e308 m/s, or one carried forward to an IMU timestamp of 1e300 s, overflowed them."""
-    config = estimator.DcmConfig(mag_field_uT=48.4, mag_inclination_rad=1.1) if model else None
+    of 1e308 m/s, or one carried forward to an IMU timestamp of 1e300 s, overflowed them.
+    The last set-up takes the calibrated compass's paths (its rotation about the specific
+    force, its narrower tests) and the clipped gyro's (the saturated readings are at the range)."""
+    config = {
+        "learnt field": None,
+        "magnetic model": estimator.DcmConfig(mag_field_uT=48.4, mag_inclination_rad=1.1),
+        "calibrated compass, gyro range known": estimator.DcmConfig(
+            mag_field_uT=48.4, mag_inclination_rad=1.1, mag_readings_calibrated=True, gyro_range_rad_s=SATURATION_RAD_S),
+    }[setup]
     total = 0
     for seed, n in ((0, 80_000), (1, 80_000), (2, 1000)):  # 0 and 1 overflowed without the reject limits
         rng = np.random.default_rng(seed)
@@ -106,6 +113,8 @@ def test_fuzz_with_gps_and_baro_keeps_navigation_finite(precision, model):
                                config=config, precision=precision)
         _assert_finite(est)
         assert est.pos_ned_m is not None, "aided: the navigation is checked too"
+        if config is not None and config.gyro_range_rad_s > 0:
+            assert est.meta["diagnostics"]["gyro_clipped_samples"] > 0  # the clipped path ran
         total += n
     assert total >= 100_000
 
