@@ -1608,14 +1608,16 @@ void dcm_update_mag(dcm_state *state, double t_s, const dcm_real mag_raw_uT[3])
          * calibrated compass's e.f is scaled up to a: with a 3 % yaw gyro scale error that
          * rotation is what tilts a 45 deg turn. An uncalibrated one's is left as it is: its
          * iron error would be scaled up too. */
-        dcm_real f_e[3], about_f = DCM_REAL(0);
-        to_earth(state, state->accel_lp_m_s2, f_e);
-        dcm_real f2 = dcm_dot3(f_e, f_e);
-        if (state->compass_calibrated && f2 > TINY) {
-            dcm_real fm = dcm_dot3(f_e, m_e);
-            dcm_real seen = DCM_REAL(1) - fm * fm / (f2 * field_norm * field_norm);
-            seen = seen < MIN_SEEN_ABOUT_SPECIFIC_FORCE ? MIN_SEEN_ABOUT_SPECIFIC_FORCE : seen;
-            about_f = dcm_dot3(e, f_e) * inv / f2 * (DCM_REAL(1) / seen - DCM_REAL(1)); /* the part to add */
+        dcm_real f_e[3] = {0, 0, 0}, about_f = DCM_REAL(0);
+        if (state->compass_calibrated) {
+            to_earth(state, state->accel_lp_m_s2, f_e);
+            dcm_real f2 = dcm_dot3(f_e, f_e);
+            if (f2 > TINY) {
+                dcm_real fm = dcm_dot3(f_e, m_e);
+                dcm_real seen = DCM_REAL(1) - fm * fm / (f2 * field_norm * field_norm);
+                seen = seen < MIN_SEEN_ABOUT_SPECIFIC_FORCE ? MIN_SEEN_ABOUT_SPECIFIC_FORCE : seen;
+                about_f = dcm_dot3(e, f_e) * inv / f2 * (DCM_REAL(1) / seen - DCM_REAL(1)); /* the part to add */
+            }
         }
         for (int i = 0; i < 3; i++) {
             c_earth[i] += w * (e[i] * inv + about_f * f_e[i]);
