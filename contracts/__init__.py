@@ -270,13 +270,11 @@ class Measurements(_Contract):
     meta: seed, profile, parts, date, mag_declination_rad, earth_field_ned_uT, origin_*,
     imu/mag/baro/gps_rate_hz, gps_delay_s (the true GPS latency), gyro_range_rad_s (the
     gyro's full scale, at which its readings clip, as its driver configures it; absent for an
-    ideal gyro), and
-    ``injected``: the
-    constant injected terms as JSON lists - gyro/accel gain matrices (I + scale +
-    misalignment, 3x3), gyro g-sensitivity (3x3, rad/s per m/s^2), turn-on offsets and
-    temperature coefficients (3), mag_hard_iron_uT (3), mag_soft_iron (3x3),
-    mag_interference_uT_full_throttle (3), baro_turn_on_offset_pa, baro_temp_coeff_pa_k,
-    gps_delay_s, gps_antenna_m, imu_lever_arm_m.
+    ideal gyro), and ``injected``: the constant injected terms as JSON lists - gyro/accel
+    gain matrices (I + scale + misalignment, 3x3), gyro g-sensitivity (3x3, rad/s per
+    m/s^2), turn-on offsets and temperature coefficients (3), mag_hard_iron_uT (3),
+    mag_soft_iron (3x3), mag_interference_uT_full_throttle (3), baro_turn_on_offset_pa,
+    baro_temp_coeff_pa_k, gps_delay_s, gps_antenna_m, imu_lever_arm_m.
     """
 
     kind: ClassVar[str] = "measurements"
