@@ -148,6 +148,7 @@ def inclination_table(seeds: list[int], cache: Cache) -> None:
           "  matrices and temperature coefficients) / it and the accelerometer's part only (a hobby set-up's);\n"
           "  floor: the tilt the accelerometer's injected errors put on the turn's specific force (misalignment alone)")
     for profile in (None, "tactical"):
+        turn_rms = []  # per seed: the DCM with GPS, then the three rig columns
         for seed in seeds:
             truth, meas = _flight("bank-45-sustained", seed, cache, profile)
             in_turn = _in_turn(truth, meas.imu_t_s)
@@ -166,6 +167,11 @@ def inclination_table(seeds: list[int], cache: Cache) -> None:
                   + "    calibrated: " + " / ".join(f"{c:4.2f}" for c in calibrated)
                   + "    rig: " + " / ".join(f"{c:4.2f}" for c in rig)
                   + f"    floor {floor:4.2f} [{misalignment:4.2f}]")
+            turn_rms.append([row[0][0], *rig])
+        columns = np.asarray(turn_rms).T
+        print(f"  {profile or 'consumer'}, the DCM with GPS under 0.5 deg in the turn, of {len(seeds)} seeds: "
+              + ", ".join(f"{name} {int(np.sum(c < 0.5))} (largest {c.max():.2f})" for name, c in
+                          zip(("uncalibrated", "rig compass", "rig compass and IMU", "rig compass and accelerometer"), columns)))
 
 
 def calibrated_unit_table(seeds: list[int], cache: Cache) -> None:
