@@ -61,7 +61,6 @@ def test_readings_at_the_sensors_range_stay_out_of_the_fit(gimbal_truth):
     assert e["gyro_gain_error"] < 2e-4
 
 
-
 def test_clipped_readings_are_passed_on_at_full_scale(gimbal_truth):
     """Corrected, a clipped reading would no longer sit at the full scale where the DCM sees
     the clip (gyro_range_rad_s): the driver passes that axis on as it came, the rest
@@ -82,6 +81,7 @@ def test_clipped_readings_are_passed_on_at_full_scale(gimbal_truth):
     # full scale to within 0.5 % of it, the same test the DCM makes
     at_full_scale = int((np.abs(out) >= imucal.CLIPPED_FRACTION * range_rad_s).any(axis=1).sum())
     assert est.meta["diagnostics"]["gyro_clipped_samples"] == at_full_scale >= int(clipped.any(axis=1).sum())
+
 
 def test_a_quantised_unit_without_noise_is_fitted_not_refused(gimbal_truth):
     """Without noise, a quantised sensor reads the gimbal's steady turns and holds as one value
